@@ -1,0 +1,7 @@
+# Plain DDPG: ddpg_her without hindsight relabelling
+defaults:
+  - ddpg_her
+  - _self_
+
+her:
+  enabled: false

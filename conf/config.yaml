@@ -1,0 +1,22 @@
+# Entry config of vds-train. Pick components by group: env=, algo=, curriculum=, logger=.
+defaults:
+  - config_schema
+  - env: fetch_reach
+  - algo: ddpg_her
+  - curriculum: uniform
+  - logger: csv
+  - debug: null
+  - experiment: null
+  - _self_
+
+seed: 0
+device: auto
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${env.name}_${curriculum.name}_seed${seed}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${env.name}/${curriculum.name}/seed=${seed}
+  job:
+    chdir: false

@@ -1,0 +1,10 @@
+# HandManipulateBlockRotateZ-v1: T = 100
+defaults:
+  - env_schema
+  - _self_
+
+name: hand_manipulate_block_rotate_z
+id: HandManipulateBlockRotateZ-v1
+max_episode_steps: 100
+n_cycles: 50  # cycles per epoch
+n_epochs: 50  # default training length

@@ -1,0 +1,53 @@
+"""``vds-train``: the Hydra entry point."""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from vds_torchrl.config import register_configs
+
+log = logging.getLogger("vds_torchrl")
+
+
+def config_dir() -> str:
+    """``conf/`` shipped inside the wheel, or the repository's ``conf/`` for an editable install."""
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "conf", here.parents[1] / "conf"):
+        if (candidate / "config.yaml").is_file():
+            return str(candidate)
+    raise FileNotFoundError(f"vds_torchrl's conf/ not found next to {here}; reinstall the package")
+
+
+register_configs()
+
+
+@hydra.main(version_base="1.3", config_path=config_dir(), config_name="config")
+def train(cfg: DictConfig) -> float:
+    """Train one run; returns the final eval success rate (for Hydra sweepers)."""
+    from vds_torchrl.trainers.trainer import ConfigError, Trainer
+
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        trainer = Trainer(cfg, run_dir)
+    except ConfigError as err:
+        log.error("config error: %s", err)
+        sys.exit(2)
+    print(f"vds-train: run folder {run_dir}", flush=True)
+    history = trainer.train()
+    final = history[-1]["eval/success_rate"] if history else float("nan")
+    print(f"vds-train: done, final eval/success_rate {final:.3f}; metrics in {run_dir / 'metrics.jsonl'}", flush=True)
+    return final
+
+
+def main() -> None:
+    train()
+
+
+if __name__ == "__main__":
+    main()

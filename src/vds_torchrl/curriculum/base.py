@@ -1,0 +1,38 @@
+"""Goal curricula: where the training goals of each episode come from.
+
+A curriculum wraps the *training* env (evaluation envs stay on the env's own uniform
+goals) and may learn from the replay buffer once per cycle. The RL algorithm never sees
+it: it only sees the goals in the collected episodes.
+"""
+
+from __future__ import annotations
+
+from torchrl.envs import EnvBase
+
+
+class Curriculum:
+    """Base class: the uniform curriculum (HER baseline) — the env's own goals, unchanged."""
+
+    name = "uniform"
+
+    def wrap_env(self, env: EnvBase) -> EnvBase:
+        """Return the training env with this curriculum's goal proposal attached."""
+        return env
+
+    def train_cycle(self, replay) -> dict[str, float]:
+        """Learn from the replay buffer once per cycle; returns metrics to log."""
+        return {}
+
+    def epoch_metrics(self) -> dict[str, float]:
+        """Metrics of the goals proposed since the last call (``curriculum/*``)."""
+        return {}
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
+
+
+class UniformCurriculum(Curriculum):
+    """Training goals from the env's own goal sampler (standard HER)."""

@@ -1,0 +1,148 @@
+"""gymnasium-robotics goal envs (Fetch, Hand) as one batched TorchRL env.
+
+Why not ``GymEnv`` + ``SerialEnv``: their per-step tensordict plumbing costs about as
+much as the MuJoCo step itself, and they cannot hand a curriculum goal to the
+simulator. This env steps ``num_envs`` unwrapped simulators in-process (the training
+loop is update-bound on 2 cores, so worker processes would only compete for them),
+casts float64 -> float32 once, and honours the goal-override contract: the
+``desired_goal`` of the incoming step tensordict becomes the simulator's goal, so the
+env's own reward, ``is_success`` and rendering use the curriculum's goal.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from vds_torchrl.envs.families import GoalFamily
+from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+
+_registered = False
+
+
+def _register_robotics() -> None:
+    global _registered
+    if not _registered:
+        import gymnasium_robotics
+
+        gym.register_envs(gymnasium_robotics)
+        _registered = True
+
+
+class RoboticsGoalEnv(EnvBase):
+    """``num_envs`` copies of a gymnasium-robotics goal env, batched along dim 0.
+
+    Episodes last exactly ``max_episode_steps`` steps and end by truncation only
+    (``terminated`` is always False), so bootstrapping continues through the time limit.
+    """
+
+    def __init__(
+        self,
+        env_id: str,
+        num_envs: int = 2,
+        max_episode_steps: int | None = None,
+        device: str | torch.device = "cpu",
+        keys: GoalKeys = DEFAULT_KEYS,
+    ) -> None:
+        from vds_torchrl.envs.families import family_from_gym_env
+
+        _register_robotics()
+        made = [gym.make(env_id) for _ in range(num_envs)]
+        self._sims = [m.unwrapped for m in made]
+        self.env_id = env_id
+        self.max_episode_steps = int(max_episode_steps or made[0].spec.max_episode_steps)
+        self.family: GoalFamily = family_from_gym_env(self._sims[0])
+        self.keys = keys
+        super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        space = made[0].observation_space
+        obs_dim = space["observation"].shape[0]
+        goal_dim = space["desired_goal"].shape[0]
+        act_space = made[0].action_space
+        self.max_action = float(act_space.high[0])
+        self.observation_dim, self.goal_dim, self.action_dim = obs_dim, goal_dim, act_space.shape[0]
+        b = (num_envs,)
+        self.observation_spec = Composite(
+            {
+                keys.observation: Unbounded((*b, obs_dim), dtype=torch.float32, device=device),
+                keys.achieved_goal: Unbounded((*b, goal_dim), dtype=torch.float32, device=device),
+                keys.desired_goal: Unbounded((*b, goal_dim), dtype=torch.float32, device=device),
+                keys.is_success: Unbounded((*b, 1), dtype=torch.bool, device=device),
+            },
+            shape=b,
+            device=device,
+        )
+        self.action_spec = Bounded(
+            low=float(act_space.low[0]), high=self.max_action, shape=(*b, self.action_dim), device=device
+        )
+        self.reward_spec = Unbounded((*b, 1), dtype=torch.float32, device=device)
+        self._elapsed = np.zeros(num_envs, dtype=np.int64)
+
+    @property
+    def num_envs(self) -> int:
+        return self.batch_size[0]
+
+    @property
+    def simulators(self) -> list:
+        """The unwrapped gymnasium-robotics envs (for goal samplers and rendering)."""
+        return self._sims
+
+    def _obs_td(self, obs: list[dict], success: np.ndarray) -> dict:
+        k = self.keys
+        out = {}
+        for key, name in ((k.observation, "observation"), (k.achieved_goal, "achieved_goal"), (k.desired_goal, "desired_goal")):
+            out[key] = torch.from_numpy(np.stack([o[name] for o in obs]).astype(np.float32)).to(self.device)
+        out[k.is_success] = torch.from_numpy(success.reshape(-1, 1)).to(self.device)
+        return out
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        k = self.keys
+        actions = tensordict.get(k.action).detach().cpu().numpy().astype(np.float64)
+        goals = tensordict.get(k.desired_goal).detach().cpu().numpy().astype(np.float64)
+        obs, rewards, success = [], np.empty(self.num_envs, np.float32), np.empty(self.num_envs, bool)
+        for i, sim in enumerate(self._sims):
+            sim.goal = goals[i].copy()  # goal-override contract (see module docstring)
+            o, r, _, _, info = sim.step(actions[i])
+            obs.append(o)
+            rewards[i] = r
+            success[i] = bool(info["is_success"])
+        self._elapsed += 1
+        truncated = torch.from_numpy(self._elapsed >= self.max_episode_steps).view(-1, 1).to(self.device)
+        out = self._obs_td(obs, success)
+        out[k.reward] = torch.from_numpy(rewards).view(-1, 1).to(self.device)
+        out[k.truncated] = truncated
+        out[k.terminated] = torch.zeros_like(truncated)
+        out[k.done] = truncated.clone()
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        k = self.keys
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").view(-1).cpu().numpy()
+        obs = []
+        for i, sim in enumerate(self._sims):
+            if mask is None or mask[i]:
+                o, _ = sim.reset()
+                self._elapsed[i] = 0
+            else:  # partial reset: the others report where they are
+                o = sim._get_obs()
+            obs.append(o)
+        success = np.array([bool(sim._is_success(o["achieved_goal"], o["desired_goal"])) for sim, o in zip(self._sims, obs)])
+        out = self._obs_td(obs, success)
+        zeros = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
+        out[k.done], out[k.terminated], out[k.truncated] = zeros, zeros.clone(), zeros.clone()
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    def _set_seed(self, seed: int | None) -> None:
+        # each copy gets its own stream (seed + i); gymnasium seeds np_random through reset
+        for i, sim in enumerate(self._sims):
+            sim.reset(seed=None if seed is None else int(seed) + i)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        for sim in self._sims:
+            sim.close()
+        super().close(raise_if_closed=raise_if_closed)

@@ -1,0 +1,67 @@
+"""Actor and critic of Baselines HER as TensorDict modules."""
+
+from __future__ import annotations
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.modules import MLP
+
+from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+from vds_torchrl.modules.normalizer import ObsGoalNormalizer
+
+
+class DeterministicActorNet(nn.Module):
+    """``max_u * tanh(MLP(x))``."""
+
+    def __init__(self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float) -> None:
+        super().__init__()
+        self.mlp = MLP(in_features=in_dim, out_features=action_dim, num_cells=[hidden] * layers, activation_class=nn.ReLU)
+        self.max_action = max_action
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.max_action * torch.tanh(self.mlp(x))
+
+
+class QNet(nn.Module):
+    """``MLP([x, u / max_u])`` -> one Q value."""
+
+    def __init__(self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float) -> None:
+        super().__init__()
+        self.mlp = MLP(in_features=in_dim + action_dim, out_features=1, num_cells=[hidden] * layers, activation_class=nn.ReLU)
+        self.max_action = max_action
+
+    def forward(self, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.mlp(torch.cat([x, action / self.max_action], dim=-1))
+
+
+def make_normalizer_module(
+    obs_dim: int, goal_dim: int, eps: float, clip: float, clip_obs: float, keys: GoalKeys = DEFAULT_KEYS
+) -> TensorDictModule:
+    """Writes ``keys.normalized_input`` from observation and desired goal."""
+    return TensorDictModule(
+        ObsGoalNormalizer(obs_dim, goal_dim, eps=eps, clip=clip, clip_obs=clip_obs),
+        in_keys=[keys.observation, keys.desired_goal],
+        out_keys=[keys.normalized_input],
+    )
+
+
+def make_actor(
+    obs_dim: int, goal_dim: int, action_dim: int, max_action: float, hidden: int = 256, layers: int = 3, keys: GoalKeys = DEFAULT_KEYS
+) -> TensorDictModule:
+    """Deterministic policy on the normalised input."""
+    net = DeterministicActorNet(obs_dim + goal_dim, action_dim, hidden, layers, max_action)
+    return TensorDictModule(net, in_keys=[keys.normalized_input], out_keys=[keys.action])
+
+
+def make_critic(
+    obs_dim: int, goal_dim: int, action_dim: int, max_action: float, hidden: int = 256, layers: int = 3, keys: GoalKeys = DEFAULT_KEYS
+) -> TensorDictModule:
+    """Q(s, a, g) on the normalised input and the scaled action."""
+    net = QNet(obs_dim + goal_dim, action_dim, hidden, layers, max_action)
+    return TensorDictModule(net, in_keys=[keys.normalized_input, keys.action], out_keys=[keys.state_action_value])
+
+
+def make_policy(normalizer: TensorDictModule, actor: TensorDictModule) -> TensorDictSequential:
+    """Deterministic acting policy: normalise, then act (evaluation uses it as is)."""
+    return TensorDictSequential(normalizer, actor)

@@ -1,0 +1,79 @@
+"""DDPG loss with the details of Baselines HER, as a subclass of torchrl's ``DDPGLoss``."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torchrl.objectives import DDPGLoss
+from torchrl.objectives.value import TD0Estimator
+
+from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+
+
+class ClippedTD0Estimator(TD0Estimator):
+    """TD(0) target ``r + gamma * Q'(s', pi'(s'))`` clipped to ``clip_range``.
+
+    With rewards in {-1, 0} the true return lies in ``[-1/(1-gamma), 0]``; clipping the
+    target there is Baselines HER's ``clip_return``.
+    """
+
+    def __init__(self, *, clip_range: tuple[float, float], **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.clip_range = (float(clip_range[0]), float(clip_range[1]))
+
+    def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):
+        target = super().value_estimate(tensordict, target_params=target_params, next_value=next_value, **kwargs)
+        return target.clamp(*self.clip_range)
+
+
+class HERDDPGLoss(DDPGLoss):
+    """torchrl ``DDPGLoss`` plus Baselines HER's action-L2 penalty and clipped TD target.
+
+    Actor loss: ``-mean Q(s, pi(s)) + action_l2 * mean((pi(s) / max_u)^2)``.
+    Critic loss: ``mean (Q(s, a) - clip(r + gamma * Q'(s', pi'(s')), -1/(1-gamma), 0))^2``.
+    Both a target actor and a target critic are kept (``delay_actor=delay_value=True``).
+    """
+
+    def __init__(
+        self,
+        actor_network: TensorDictModule,
+        value_network: TensorDictModule,
+        *,
+        gamma: float,
+        max_action: float,
+        action_l2: float = 1.0,
+        clip_return: bool = True,
+        keys: GoalKeys = DEFAULT_KEYS,
+    ) -> None:
+        super().__init__(actor_network, value_network, delay_actor=True, delay_value=True, loss_function="l2")
+        self.keys = keys
+        self.action_l2 = action_l2
+        self.max_action = max_action
+        self.gamma_value = gamma
+        lo = -1.0 / (1.0 - gamma) if clip_return else -float("inf")
+        hi = 0.0 if clip_return else float("inf")
+        self.clip_range = (lo, hi)
+        self.make_value_estimator()
+        self.set_keys(
+            reward=keys.reward, done=keys.done, terminated=keys.terminated, state_action_value=keys.state_action_value
+        )
+
+    def make_value_estimator(self, value_type=None, **hyperparams):
+        self._value_estimator = ClippedTD0Estimator(
+            gamma=self.gamma_value, value_network=self.actor_critic, clip_range=self.clip_range
+        )
+        self._forward_value_estimator_keys()
+        return self
+
+    def loss_actor(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        td_copy = tensordict.select(*self.actor_in_keys, *self.value_exclusive_keys, strict=False).detach()
+        with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+            td_copy = self.actor_network(td_copy)
+        action = td_copy.get(self.keys.action)
+        with self._cached_detached_value_params.to_module(self.value_network, preserve_module_state=False):
+            td_copy = self.value_network(td_copy)
+        q = td_copy.get(self.tensor_keys.state_action_value).squeeze(-1)
+        l2 = (action / self.max_action).pow(2).mean()
+        loss = -q.mean() + self.action_l2 * l2
+        return loss, {"action_l2": l2.detach()}

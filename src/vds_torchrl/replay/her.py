@@ -1,0 +1,194 @@
+"""Episode replay with HER "future" relabelling as a sampler + transform pair.
+
+Storage: one row per episode with its ``T + 1`` frames (frame ``t`` holds ``o_t``,
+``ag_t``, ``g``, ``u_t``; ``u_T`` is padding), in a torchrl ``LazyTensorStorage``. Every
+step is stored once; the next observation of step ``t`` is frame ``t + 1`` of the same row.
+Since a row is always a whole episode, the ring writer's wrap-around can never mix
+episodes.
+
+:class:`FutureGoalSampler` draws a uniform transition ``(episode, t)`` and a future
+step ``t' ~ U{t+1, ..., T}`` and gathers the three frames ``t, t+1, t'`` in one indexing
+call; :class:`HindsightRelabel` turns those ``[B, 3]`` frames into a ``[B]`` transition
+tensordict, replacing the goal by ``ag_{t'}`` with probability ``relabel_probability``
+and recomputing the reward with the env family's vectorised reward.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.data.replay_buffers.samplers import Sampler
+from torchrl.envs.transforms import Transform
+
+from vds_torchrl.envs.families import GoalFamily
+from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+
+CURRENT, NEXT, FUTURE = 0, 1, 2
+RELABELLED_KEY = "her_relabelled"
+
+
+class FutureGoalSampler(Sampler):
+    """Uniform transitions over stored episodes plus one uniform later step each.
+
+    Returns the index ``(episode[B, 3], frame[B, 3])`` with frames ``(t, t + 1, t')``,
+    ``t ~ U{0..T-1}`` and ``t' ~ U{t+1..T}`` (Baselines' ``future_t``: strictly after t).
+    """
+
+    def __init__(self, episode_length: int, generator: torch.Generator | None = None) -> None:
+        self.episode_length = episode_length
+        self.generator = generator
+
+    def draw(self, episode_ids: torch.Tensor, batch_size: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Index of ``batch_size`` transitions drawn from the given episode rows."""
+        T = self.episode_length
+        pick = torch.randint(len(episode_ids), (batch_size,), generator=self.generator, device=episode_ids.device)
+        episode = episode_ids[pick]
+        t = torch.randint(T, (batch_size,), generator=self.generator, device=episode_ids.device)
+        offset = (torch.rand(batch_size, generator=self.generator, device=episode_ids.device) * (T - t)).long()
+        future = t + 1 + offset.clamp_max(T - t - 1)
+        frames = torch.stack([t, t + 1, future], dim=-1)
+        return episode.unsqueeze(-1).expand(-1, 3), frames
+
+    def sample(self, storage, batch_size: int):
+        n = len(storage)
+        if n == 0:
+            raise RuntimeError("cannot sample from an empty replay buffer: collect episodes first")
+        return self.draw(torch.arange(n), batch_size), {}
+
+    def _empty(self) -> None:
+        pass
+
+    def dumps(self, path) -> None:
+        pass
+
+    def loads(self, path) -> None:
+        pass
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        pass
+
+
+class HindsightRelabel(Transform):
+    """Replay transform: ``[B, 3]`` frames ``(t, t+1, t')`` -> ``[B]`` HER transitions.
+
+    Output keys: observation, desired_goal (possibly relabelled), action at the root;
+    ``next``: observation, desired_goal, achieved_goal, reward (recomputed), done and
+    terminated (False: these tasks only truncate, so the target always bootstraps).
+    ``relabel_probability = 1 - 1 / (1 + replay_k)`` (0.8 for replay_k = 4); 0 disables HER.
+    """
+
+    def __init__(
+        self,
+        family: GoalFamily,
+        relabel_probability: float = 0.8,
+        keys: GoalKeys = DEFAULT_KEYS,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        if not 0.0 <= relabel_probability <= 1.0:
+            raise ValueError(f"relabel_probability must be in [0, 1], got {relabel_probability}")
+        super().__init__()
+        self.family, self.relabel_probability, self.keys, self.generator = family, relabel_probability, keys, generator
+
+    def forward(self, frames: TensorDictBase) -> TensorDictBase:
+        k = self.keys
+        obs = frames.get(k.observation)
+        ag = frames.get(k.achieved_goal)
+        goal = frames.get(k.desired_goal)[:, CURRENT]
+        batch = obs.shape[0]
+        relabel = torch.rand(batch, generator=self.generator, device=obs.device) < self.relabel_probability
+        goal = torch.where(relabel.unsqueeze(-1), ag[:, FUTURE], goal)
+        next_ag = ag[:, NEXT]
+        reward = self.family.reward(next_ag, goal).unsqueeze(-1)
+        not_done = torch.zeros(batch, 1, dtype=torch.bool, device=obs.device)
+        return TensorDict(
+            {
+                k.observation: obs[:, CURRENT],
+                k.achieved_goal: ag[:, CURRENT],
+                k.desired_goal: goal,
+                k.action: frames.get(k.action)[:, CURRENT],
+                RELABELLED_KEY: relabel,
+                "next": {
+                    k.observation: obs[:, NEXT],
+                    k.achieved_goal: next_ag,
+                    k.desired_goal: goal,
+                    k.reward: reward,
+                    k.done: not_done,
+                    k.terminated: not_done.clone(),
+                },
+            },
+            batch_size=[batch],
+            device=obs.device,
+        )
+
+    # Transform's env-side API is unused: this transform only lives in a replay buffer
+    def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return tensordict
+
+
+def rollout_to_episodes(rollout: TensorDictBase, keys: GoalKeys = DEFAULT_KEYS) -> TensorDict:
+    """Turn an ``env.rollout`` result ``[B, T]`` into ``[B, T + 1]`` episode frames."""
+    k = keys
+    frames = {}
+    for key in (k.observation, k.achieved_goal, k.desired_goal, k.is_success):
+        root = rollout.get(key)
+        last = rollout.get(("next", key))[:, -1:]
+        frames[key] = torch.cat([root, last], dim=1)
+    action = rollout.get(k.action)
+    frames[k.action] = torch.cat([action, torch.zeros_like(action[:, :1])], dim=1)
+    b, t = rollout.batch_size
+    return TensorDict(frames, batch_size=[b, t + 1], device=rollout.device)
+
+
+class EpisodeReplayBuffer(ReplayBuffer):
+    """torchrl ``ReplayBuffer`` over whole episodes with HER relabelling at sample time.
+
+    ``capacity`` counts transitions (as Baselines' ``buffer_size``); it holds
+    ``capacity // episode_length`` episodes. ``extend`` takes ``[n_episodes, T + 1]``
+    frames (see :func:`rollout_to_episodes`) and returns the rows written.
+    """
+
+    def __init__(
+        self,
+        capacity: int,
+        episode_length: int,
+        family: GoalFamily,
+        relabel_probability: float = 0.8,
+        batch_size: int | None = None,
+        keys: GoalKeys = DEFAULT_KEYS,
+        device: str | torch.device = "cpu",
+        storage=None,
+    ) -> None:
+        n_episodes = max(1, capacity // episode_length)
+        self.episode_length = episode_length
+        self.keys = keys
+        super().__init__(
+            storage=storage if storage is not None else LazyTensorStorage(n_episodes, device=device),
+            sampler=FutureGoalSampler(episode_length),
+            transform=HindsightRelabel(family, relabel_probability, keys),
+            batch_size=batch_size,
+        )
+
+    @property
+    def relabel(self) -> HindsightRelabel:
+        return self._transform[0]
+
+    @property
+    def n_transitions(self) -> int:
+        return len(self) * self.episode_length
+
+    def sample_from(self, episode_ids: torch.Tensor, batch_size: int, relabel_probability: float | None = None) -> TensorDict:
+        """HER transitions drawn from the given episode rows only (for normaliser updates)."""
+        index = self._sampler.draw(episode_ids, batch_size)
+        frames = self._storage.get(index)
+        relabel = self.relabel
+        if relabel_probability is None:
+            return relabel(frames)
+        old, relabel.relabel_probability = relabel.relabel_probability, relabel_probability
+        try:
+            return relabel(frames)
+        finally:
+            relabel.relabel_probability = old
