@@ -222,7 +222,16 @@ class MazeEnv(EnvBase):
         self._position = self.start.expand(num_envs, 2).clone()
         self._goal = torch.zeros(num_envs, 2, device=dev)
         self._steps = torch.zeros(num_envs, dtype=torch.long, device=dev)
+        self.observation_dim = self.goal_dim = self.action_dim = 2
+        # candidate goals for curricula come from their own stream, so proposing never shifts the env's goals
+        self._candidate_generator = torch.Generator()
+        self._candidate_generator.manual_seed(int(torch.randint(0, 2**62, (1,)).item()))
         self._make_specs()
+
+    def sample_goal_candidates(self, n: int) -> torch.Tensor:
+        """``[num_envs, n, 2]`` goals from the env's own goal distribution (for curricula)."""
+        goals = self.family.sample_goals(self.num_envs * n, generator=self._candidate_generator)
+        return goals.view(self.num_envs, n, 2).to(self.device)
 
     def _make_specs(self) -> None:
         k, b, dev = self.keys, self.batch_size, self.device
@@ -246,8 +255,10 @@ class MazeEnv(EnvBase):
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:
             self._generator.seed()
+            self._candidate_generator.seed()
         else:
             self._generator.manual_seed(int(seed))
+            self._candidate_generator.manual_seed(int(seed) + 7_919)
 
     def _observation(self, reward: bool) -> dict:
         """Output entries for the current state (shared by reset and step)."""

@@ -33,6 +33,18 @@ def _register_robotics() -> None:
         _registered = True
 
 
+def _fetch_goals(sim, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Vectorised copy of gymnasium-robotics ``BaseFetchEnv._sample_goal`` (same distribution)."""
+    goals = sim.initial_gripper_xpos[:3] + rng.uniform(-sim.target_range, sim.target_range, size=(n, 3))
+    if sim.has_object:
+        goals += sim.target_offset
+        goals[:, 2] = sim.height_offset
+        if sim.target_in_the_air:
+            in_air = rng.uniform(size=n) < 0.5
+            goals[:, 2] += np.where(in_air, rng.uniform(0, 0.45, size=n), 0.0)
+    return goals
+
+
 class RoboticsGoalEnv(EnvBase):
     """``num_envs`` copies of a gymnasium-robotics goal env, batched along dim 0.
 
@@ -141,6 +153,31 @@ class RoboticsGoalEnv(EnvBase):
         # each copy gets its own stream (seed + i); gymnasium seeds np_random through reset
         for i, sim in enumerate(self._sims):
             sim.reset(seed=None if seed is None else int(seed) + i)
+        self._candidate_rng = np.random.default_rng(None if seed is None else int(seed) + 7_919)
+
+    _candidate_rng: np.random.Generator = np.random.default_rng()
+
+    def sample_goal_candidates(self, n: int) -> torch.Tensor:
+        """``[num_envs, n, goal_dim]`` goals from each env's own goal distribution at its current state.
+
+        Fetch: the env's ``_sample_goal`` vectorised (it depends on the episode's initial
+        gripper position). Hand: the env's own ``_sample_goal`` called ``n`` times, with a
+        separate random stream swapped in so proposing never shifts the env's goal sequence.
+        """
+        out = np.empty((self.num_envs, n, self.goal_dim), dtype=np.float64)
+        rng = self._candidate_rng
+        for i, sim in enumerate(self._sims):
+            if hasattr(sim, "initial_gripper_xpos") and hasattr(sim, "target_range"):
+                out[i] = _fetch_goals(sim, n, rng)
+            else:
+                saved = sim._np_random
+                sim._np_random = rng
+                try:
+                    for j in range(n):
+                        out[i, j] = sim._sample_goal()
+                finally:
+                    sim._np_random = saved
+        return torch.from_numpy(out.astype(np.float32)).to(self.device)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         for sim in self._sims:
