@@ -8,7 +8,6 @@ fails at start with Hydra's own message.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
@@ -19,7 +18,7 @@ class EnvConfig:
     name: str = MISSING  # short name of the task (used in run names and plots)
     id: str = MISSING  # gymnasium id (or vds_torchrl/Maze?-v0)
     num_envs: int = 2  # parallel copies; also the rollout batch size per cycle
-    max_episode_steps: Optional[int] = None  # T; None: the env's own time limit
+    max_episode_steps: int | None = None  # T; None: the env's own time limit
     n_cycles: int = 50  # cycles per epoch for this task (Baselines: 10 for FetchReach)
     n_epochs: int = 50  # default training length for this task
 
@@ -28,7 +27,7 @@ class EnvConfig:
 class HERConfig:
     enabled: bool = True  # false: plain DDPG (no relabelling)
     replay_k: float = 4.0  # relabel probability = 1 - 1 / (1 + replay_k)
-    relabel_probability: Optional[float] = None  # overrides replay_k when set
+    relabel_probability: float | None = None  # overrides replay_k when set
 
 
 @dataclass
@@ -52,7 +51,7 @@ class AlgoConfig:
     lr_actor: float = 1e-3  # Adam learning rate of the actor
     lr_critic: float = 1e-3  # Adam learning rate of the critic
     polyak: float = 0.95  # target = polyak * target + (1 - polyak) * online, once per cycle
-    gamma: Optional[float] = None  # discount; None: 1 - 1/T
+    gamma: float | None = None  # discount; None: 1 - 1/T
     action_l2: float = 1.0  # weight of mean((pi/max_u)^2) in the actor loss
     clip_return: bool = True  # clip TD targets to [-1/(1-gamma), 0]
     buffer_size: int = 1_000_000  # replay capacity in transitions
@@ -78,20 +77,20 @@ class CurriculumConfig:
 class LoggerConfig:
     backend: str = MISSING  # wandb | csv | none (metrics.jsonl is always written)
     project: str = "vds_torchrl"  # wandb project
-    entity: Optional[str] = None  # wandb entity (team or user)
+    entity: str | None = None  # wandb entity (team or user)
     mode: str = "offline"  # wandb mode: offline | online | disabled
-    group: Optional[str] = None  # wandb group; None: <env>-<curriculum>
+    group: str | None = None  # wandb group; None: <env>-<curriculum>
     tags: list = field(default_factory=list)  # wandb tags
 
 
 @dataclass
 class TrainerConfig:
-    n_epochs: Optional[int] = None  # epochs; None: env.n_epochs
-    n_cycles: Optional[int] = None  # cycles per epoch; None: env.n_cycles
+    n_epochs: int | None = None  # epochs; None: env.n_epochs
+    n_cycles: int | None = None  # cycles per epoch; None: env.n_cycles
     n_test_rollouts: int = 10  # evaluation rollouts per parallel env per epoch
     progress_bar: bool = True  # tqdm bar with steps/s and success
     checkpoint_every: int = 1  # epochs between checkpoints (0: only at the end)
-    num_threads: Optional[int] = None  # torch intra-op threads; None: torch's default
+    num_threads: int | None = None  # torch intra-op threads; None: torch's default
 
 
 @dataclass

@@ -91,6 +91,11 @@ class RoboticsGoalEnv(EnvBase):
             low=float(act_space.low[0]), high=self.max_action, shape=(*b, self.action_dim), device=device
         )
         self.reward_spec = Unbounded((*b, 1), dtype=torch.float32, device=device)
+        self.full_done_spec = Composite(
+            {key: Unbounded((*b, 1), dtype=torch.bool, device=device) for key in (keys.done, keys.terminated, keys.truncated)},
+            shape=b,
+            device=device,
+        )
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
 
     @property

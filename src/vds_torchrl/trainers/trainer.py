@@ -136,6 +136,10 @@ class Trainer:
             torch.set_num_threads(cfg.trainer.num_threads)
         if cfg.env.id not in SUPPORTED_IDS:
             raise ConfigError(f"unknown env id {cfg.env.id!r}; choose one of {', '.join(SUPPORTED_IDS)}")
+        if cfg.algo.batch_size > cfg.algo.buffer_size:
+            raise ConfigError(
+                f"algo.batch_size={cfg.algo.batch_size} exceeds algo.buffer_size={cfg.algo.buffer_size}; lower the batch or raise the buffer"
+            )
         seed_everything(cfg.seed)
         env_kw = dict(num_envs=cfg.env.num_envs, max_episode_steps=cfg.env.max_episode_steps, device=self.device, keys=keys)
         base_env = make_env(cfg.env.id, seed=cfg.seed, **env_kw)
@@ -192,8 +196,6 @@ class Trainer:
             train_success.append(rollout.get(("next", self.keys.is_success))[:, -1].float().mean().item())
             self.store(rollout)
             t1 = time.perf_counter()
-            if len(self.replay) * self.T < cfg.algo.batch_size and cfg.algo.n_batches > 0 and self.epoch == 0 and not stats:
-                log.warning("batch_size %d exceeds the %d stored transitions at the first update", cfg.algo.batch_size, len(self.replay) * self.T)
             for _ in range(cfg.algo.n_batches):
                 stats.append(self.agent.update(self.replay.sample()))
             t2 = time.perf_counter()

@@ -1,0 +1,44 @@
+"""nox sessions: tests (default suite), slow (learning checks), lint, bench."""
+
+from __future__ import annotations
+
+import nox
+
+nox.options.sessions = ["lint", "tests"]
+nox.options.default_venv_backend = "venv"
+INSTALL = ["-e", ".[cpu,dev]"]
+
+
+@nox.session
+def tests(session: nox.Session) -> None:
+    """Default suite (under 15 minutes on 2 cores)."""
+    session.install(*INSTALL)
+    session.run("pytest", *session.posargs, env={"RL_WARNINGS": "0"})
+
+
+@nox.session
+def slow(session: nox.Session) -> None:
+    """Long learning checks (FetchPush HER to 250k steps, VDS curves, mazes)."""
+    session.install(*INSTALL)
+    session.run("pytest", "-m", "slow", "-s", *session.posargs, env={"RL_WARNINGS": "0"})
+
+
+@nox.session
+def lint(session: nox.Session) -> None:
+    """ruff lint and format check."""
+    session.install("ruff")
+    session.run("ruff", "check", "src", "tests", "benchmarks", "noxfile.py")
+    session.run("ruff", "format", "--check", "src", "tests", "benchmarks", "noxfile.py")
+
+
+@nox.session
+def bench(session: nox.Session) -> None:
+    """All benchmarks in --quick mode (pass `-- --full` for the full figures)."""
+    session.install("-e", ".[cpu,dev,bench]")
+    quick = [] if "--full" in session.posargs else ["--quick"]
+    for script in ("throughput", "her_sampling", "vds_overhead", "maze_throughput", "checkpoint"):
+        path = f"benchmarks/{script}.py"
+        import os
+
+        if os.path.exists(path):
+            session.run("python", path, *quick, env={"RL_WARNINGS": "0"})

@@ -1,0 +1,73 @@
+"""The gymnasium-robotics wrapper: specs, truncation, the goal-override contract, seeding."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from vds_torchrl.envs.factory import make_env
+
+
+@pytest.fixture(scope="module")
+def push_env():
+    env = make_env("FetchPush-v4", num_envs=2, seed=0)
+    yield env
+    env.close()
+
+
+def test_specs_and_dtypes(push_env):
+    check_env_specs(push_env)
+    td = push_env.reset()
+    for key in ("observation", "achieved_goal", "desired_goal"):
+        assert td[key].dtype == torch.float32
+    assert td["observation"].shape == (2, 25) and td["desired_goal"].shape == (2, 3)
+    assert td["is_success"].dtype == torch.bool
+
+
+def test_truncation_not_termination(push_env):
+    rollout = push_env.rollout(50, break_when_any_done=False)
+    assert rollout.batch_size == (2, 50)
+    truncated = rollout["next", "truncated"].squeeze(-1)
+    assert not truncated[:, :-1].any() and truncated[:, -1].all()
+    assert not rollout["next", "terminated"].any()
+
+
+def test_env_reward_equals_family_reward(push_env):
+    rollout = push_env.rollout(50, break_when_any_done=False)
+    fam = push_env.family
+    expected = fam.reward(rollout["next", "achieved_goal"], rollout["next", "desired_goal"])
+    torch.testing.assert_close(rollout["next", "reward"].squeeze(-1), expected)
+    success = fam.success(rollout["next", "achieved_goal"], rollout["next", "desired_goal"])
+    assert torch.equal(rollout["next", "is_success"].squeeze(-1), success)
+
+
+def test_goal_override_reaches_simulator(push_env):
+    td = push_env.reset()
+    # put the goal of env 0 on the object (achieved goal): the simulator must now report success
+    new_goal = td["desired_goal"].clone()
+    new_goal[0] = td["achieved_goal"][0]
+    td["desired_goal"] = new_goal
+    td["action"] = torch.zeros(2, 4)
+    out = push_env.step(td)["next"]
+    np.testing.assert_allclose(push_env.simulators[0].goal, new_goal[0].numpy(), rtol=0, atol=1e-6)
+    assert torch.equal(out["desired_goal"][0], new_goal[0])
+    fam = push_env.family
+    torch.testing.assert_close(out["reward"].squeeze(-1), fam.reward(out["achieved_goal"], new_goal))
+    assert out["reward"][0].item() == 0.0 and out["is_success"][0].item()
+
+
+def test_same_seed_same_episode():
+    a, b = make_env("FetchReach-v4", num_envs=2, seed=5), make_env("FetchReach-v4", num_envs=2, seed=5)
+    torch.manual_seed(0)
+    ra = a.rollout(5, break_when_any_done=False)
+    torch.manual_seed(0)
+    rb = b.rollout(5, break_when_any_done=False)
+    assert torch.equal(ra["next", "observation"], rb["next", "observation"])
+    assert not torch.equal(ra["desired_goal"][0, 0], ra["desired_goal"][1, 0])  # copies differ
+
+
+def test_unknown_env_id_lists_choices():
+    with pytest.raises(ValueError, match="unknown env id 'FetchFoo-v4'.*FetchReach-v4"):
+        make_env("FetchFoo-v4")

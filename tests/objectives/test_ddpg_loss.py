@@ -1,0 +1,92 @@
+"""Baselines-HER loss details on top of torchrl's DDPGLoss."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.objectives import DDPGLoss, SoftUpdate
+
+from vds_torchrl.modules.networks import make_actor, make_critic
+from vds_torchrl.objectives.ddpg import HERDDPGLoss
+
+OBS, GOAL, ACT, MAX_U, GAMMA = 6, 3, 4, 2.0, 0.98
+
+
+def make_loss(action_l2: float = 1.0, clip_return: bool = True) -> HERDDPGLoss:
+    torch.manual_seed(0)
+    actor = make_actor(OBS, GOAL, ACT, MAX_U, hidden=16, layers=2)
+    critic = make_critic(OBS, GOAL, ACT, MAX_U, hidden=16, layers=2)
+    return HERDDPGLoss(actor, critic, gamma=GAMMA, max_action=MAX_U, action_l2=action_l2, clip_return=clip_return)
+
+
+def batch(n: int = 64, reward: float = -1.0) -> TensorDict:
+    x = torch.randn(n, OBS + GOAL)
+    return TensorDict(
+        {
+            "normalized_obs_goal": x,
+            "action": torch.rand(n, ACT) * 2 * MAX_U - MAX_U,
+            "next": {
+                "normalized_obs_goal": torch.randn(n, OBS + GOAL),
+                "reward": torch.full((n, 1), reward),
+                "done": torch.zeros(n, 1, dtype=torch.bool),
+                "terminated": torch.zeros(n, 1, dtype=torch.bool),
+            },
+        },
+        [n],
+    )
+
+
+def test_is_a_torchrl_ddpg_loss_with_targets():
+    loss = make_loss()
+    assert isinstance(loss, DDPGLoss)
+    assert loss.delay_actor and loss.delay_value
+    assert hasattr(loss, "target_actor_network_params") and hasattr(loss, "target_value_network_params")
+
+
+def test_action_l2_term():
+    data = batch()
+    with_l2 = make_loss(action_l2=1.0)
+    without = make_loss(action_l2=0.0)
+    pi = with_l2.actor_network(data.clone())["action"]
+    expected = (pi / MAX_U).pow(2).mean()
+    diff = with_l2(data.clone())["loss_actor"] - without(data.clone())["loss_actor"]
+    torch.testing.assert_close(diff, expected)
+    assert expected > 0
+
+
+@pytest.mark.parametrize("reward", [5.0, -500.0])
+def test_td_target_clipped_to_return_range(reward):
+    out = make_loss()(batch(reward=reward))
+    target = out["target_value"]
+    assert target.max() <= 0.0 and target.min() >= -1.0 / (1.0 - GAMMA)
+    assert torch.allclose(target, torch.full_like(target, 0.0 if reward > 0 else -1.0 / (1.0 - GAMMA)))
+
+
+def test_unclipped_target_when_disabled():
+    out = make_loss(clip_return=False)(batch(reward=5.0))
+    assert out["target_value"].min() > 0.0
+
+
+def test_target_uses_target_networks_and_gamma():
+    loss = make_loss()
+    data = batch(reward=-1.0)
+    # shift the target critic's output bias: the TD target must move by gamma times the shift
+    before = loss(data.clone())["target_value"]
+    bias = [p for name, p in loss.target_value_network_params.items(True, True) if name[-1] == "bias"][-1]
+    bias.data += 0.1
+    after = loss(data.clone())["target_value"]
+    torch.testing.assert_close(after - before, torch.full_like(before, GAMMA * 0.1), rtol=1e-4, atol=1e-5)
+
+
+def test_polyak_update():
+    loss = make_loss()
+    updater = SoftUpdate(loss, eps=0.95)
+    online = loss.value_network_params.clone()
+    for p in loss.value_network_params.values(True, True):
+        p.data += 1.0
+    target_before = loss.target_value_network_params.clone()
+    updater.step()
+    for key, t_after in loss.target_value_network_params.items(True, True):
+        expected = 0.95 * target_before[key] + 0.05 * (online[key] + 1.0)
+        torch.testing.assert_close(t_after, expected)
