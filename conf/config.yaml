@@ -5,9 +5,9 @@ defaults:
   - algo: ddpg_her
   - curriculum: uniform
   - logger: csv
+  - _self_  # before debug/experiment, so those can override seed, device and hydra.* too
   - debug: null
   - experiment: null
-  - _self_
 
 seed: 0
 device: auto

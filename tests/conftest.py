@@ -6,11 +6,16 @@ import os
 import warnings
 
 import pytest
+import torch
 
+# one intra-op thread per process: tests start subprocesses side by side on 2 cores, and
+# oversubscribed OpenMP threads slow small-network updates ~10x
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("RL_WARNINGS", "0")
 os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.setdefault("WANDB_SILENT", "true")
 warnings.filterwarnings("ignore", message=".*AdroitHand.*")
+torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 
 # a run of a few seconds on any env: 1 epoch of 2 cycles with 2 tiny updates
 TINY = ["debug=smoke", "logger=none", "algo.hidden=32"]

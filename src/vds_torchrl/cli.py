@@ -8,7 +8,7 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from vds_torchrl.config import register_configs
 
@@ -30,16 +30,31 @@ register_configs()
 @hydra.main(version_base="1.3", config_path=config_dir(), config_name="config")
 def train(cfg: DictConfig) -> float:
     """Train one run; returns the final eval success rate (for Hydra sweepers)."""
-    from vds_torchrl.trainers.trainer import ConfigError, Trainer
+    from vds_torchrl.trainers.checkpoint import FILENAME, CheckpointError, load_checkpoint, resolve_checkpoint
+    from vds_torchrl.trainers.trainer import ConfigError, Interrupted, NonFiniteError, Trainer
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    checkpoint = None
     try:
+        if cfg.resume == "auto":
+            checkpoint = run_dir / FILENAME if (run_dir / FILENAME).is_file() else None
+        elif cfg.resume:
+            # continue the original run in its own folder with its own config
+            checkpoint = resolve_checkpoint(cfg.resume)
+            run_dir = checkpoint.parent
+            cfg = OmegaConf.create(load_checkpoint(checkpoint)["config"])
         trainer = Trainer(cfg, run_dir)
-    except ConfigError as err:
-        log.error("config error: %s", err)
+        if checkpoint is not None:
+            trainer.resume_from(checkpoint)
+    except (ConfigError, CheckpointError) as err:
+        print(f"vds-train: error: {err}", file=sys.stderr, flush=True)
         sys.exit(2)
-    print(f"vds-train: run folder {run_dir}", flush=True)
-    history = trainer.train()
+    print(f"vds-train: run folder {run_dir}" + (f" (resumed at epoch {trainer.epoch})" if checkpoint else ""), flush=True)
+    try:
+        history = trainer.train()
+    except (Interrupted, NonFiniteError) as err:
+        print(f"vds-train: {err}", file=sys.stderr, flush=True)
+        sys.exit(3)
     final = history[-1]["eval/success_rate"] if history else float("nan")
     print(f"vds-train: done, final eval/success_rate {final:.3f}; metrics in {run_dir / 'metrics.jsonl'}", flush=True)
     return final

@@ -55,6 +55,7 @@ class AlgoConfig:
     action_l2: float = 1.0  # weight of mean((pi/max_u)^2) in the actor loss
     clip_return: bool = True  # clip TD targets to [-1/(1-gamma), 0]
     buffer_size: int = 1_000_000  # replay capacity in transitions
+    replay_memory_budget_gb: float = 8.0  # above this the buffer is memory-mapped in the run folder
     batch_size: int = 256  # minibatch size of a DDPG update
     n_batches: int = 40  # DDPG updates per cycle
     her: HERConfig = field(default_factory=HERConfig)
@@ -102,6 +103,7 @@ class Config:
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     seed: int = 0  # seeds torch, numpy, python and the envs
     device: str = "auto"  # auto | cpu | cuda
+    resume: str | None = None  # run folder or checkpoint to continue; "auto": this run folder's checkpoint if any
 
 
 def register_configs() -> None:

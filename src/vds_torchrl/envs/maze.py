@@ -228,6 +228,14 @@ class MazeEnv(EnvBase):
         self._candidate_generator.manual_seed(int(torch.randint(0, 2**62, (1,)).item()))
         self._make_specs()
 
+    def rng_state(self) -> dict:
+        """Random streams (for exact resume at an episode boundary)."""
+        return {"goals": self._generator.get_state(), "candidates": self._candidate_generator.get_state()}
+
+    def set_rng_state(self, state: dict) -> None:
+        self._generator.set_state(state["goals"])
+        self._candidate_generator.set_state(state["candidates"])
+
     def sample_goal_candidates(self, n: int) -> torch.Tensor:
         """``[num_envs, n, 2]`` goals from the env's own goal distribution (for curricula)."""
         goals = self.family.sample_goals(self.num_envs * n, generator=self._candidate_generator)

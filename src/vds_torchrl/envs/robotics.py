@@ -184,6 +184,19 @@ class RoboticsGoalEnv(EnvBase):
                     sim._np_random = saved
         return torch.from_numpy(out.astype(np.float32)).to(self.device)
 
+    def rng_state(self) -> dict:
+        """Random streams of every copy (for exact resume at an episode boundary)."""
+        return {
+            "sims": [sim.np_random.bit_generator.state for sim in self._sims],
+            "candidates": self._candidate_rng.bit_generator.state,
+        }
+
+    def set_rng_state(self, state: dict) -> None:
+        for sim, sim_state in zip(self._sims, state["sims"], strict=True):
+            sim.np_random.bit_generator.state = sim_state
+        self._candidate_rng = np.random.default_rng()
+        self._candidate_rng.bit_generator.state = state["candidates"]
+
     def close(self, *, raise_if_closed: bool = True) -> None:
         for sim in self._sims:
             sim.close()

@@ -11,12 +11,23 @@ from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.normalizer import ObsGoalNormalizer
 
 
+def xavier_init_(module: nn.Module) -> nn.Module:
+    """Glorot-uniform weights and zero biases, the initialisation of Baselines HER's TF layers."""
+    for layer in module.modules():
+        if isinstance(layer, nn.Linear):
+            nn.init.xavier_uniform_(layer.weight)
+            nn.init.zeros_(layer.bias)
+    return module
+
+
 class DeterministicActorNet(nn.Module):
     """``max_u * tanh(MLP(x))``."""
 
     def __init__(self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float) -> None:
         super().__init__()
-        self.mlp = MLP(in_features=in_dim, out_features=action_dim, num_cells=[hidden] * layers, activation_class=nn.ReLU)
+        self.mlp = xavier_init_(
+            MLP(in_features=in_dim, out_features=action_dim, num_cells=[hidden] * layers, activation_class=nn.ReLU)
+        )
         self.max_action = max_action
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -28,7 +39,9 @@ class QNet(nn.Module):
 
     def __init__(self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float) -> None:
         super().__init__()
-        self.mlp = MLP(in_features=in_dim + action_dim, out_features=1, num_cells=[hidden] * layers, activation_class=nn.ReLU)
+        self.mlp = xavier_init_(
+            MLP(in_features=in_dim + action_dim, out_features=1, num_cells=[hidden] * layers, activation_class=nn.ReLU)
+        )
         self.max_action = max_action
 
     def forward(self, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:

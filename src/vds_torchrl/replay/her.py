@@ -16,7 +16,7 @@ and recomputing the reward with the env family's vectorised reward.
 from __future__ import annotations
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDict, TensorDictBase, is_tensor_collection
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.data.replay_buffers.samplers import Sampler
 from torchrl.envs.transforms import Transform
@@ -26,6 +26,8 @@ from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 
 CURRENT, NEXT, FUTURE = 0, 1, 2
 RELABELLED_KEY = "her_relabelled"
+# How many of the frames (t, t+1, t') HindsightRelabel reads, per key (see _frames_read)
+_FRAMES_READ = {"observation": 2, "achieved_goal": 3, "desired_goal": 1, "action": 1}
 
 
 class FutureGoalSampler(Sampler):
@@ -183,7 +185,7 @@ class EpisodeReplayBuffer(ReplayBuffer):
     def sample_from(self, episode_ids: torch.Tensor, batch_size: int, relabel_probability: float | None = None) -> TensorDict:
         """HER transitions drawn from the given episode rows only (for normaliser updates)."""
         index = self._sampler.draw(episode_ids, batch_size)
-        frames = self._storage.get(index)
+        frames = self._gather(index)
         relabel = self.relabel
         if relabel_probability is None:
             return relabel(frames)
@@ -192,3 +194,60 @@ class EpisodeReplayBuffer(ReplayBuffer):
             return relabel(frames)
         finally:
             relabel.relabel_probability = old
+
+    # ------------------------------------------------------------------ fast gather
+    def _frames_read(self) -> tuple[tuple, ...]:
+        """``(key, m)``: :class:`HindsightRelabel` reads frames ``(t, t+1, t')[:m]`` of ``key``, nothing else."""
+        k = self.keys
+        return tuple((getattr(k, name), m) for name, m in _FRAMES_READ.items())
+
+    def _gather(self, index: tuple[torch.Tensor, torch.Tensor]) -> TensorDictBase:
+        """The frames ``index = (episode[B, 3], frame[B, 3])`` of the storage, for the relabel transform.
+
+        Same values as ``self._storage.get(index)`` for every key and frame the transform
+        reads (so the same HER batch), but gathered straight from the storage's tensors:
+        one flat row index and one ``index_select`` per key, only for the frames that
+        key needs. Any storage other than contiguous plain tensors (memmap, lists,
+        not yet initialised) goes through ``storage.get``.
+        """
+        data = getattr(self._storage, "_storage", None)
+        episode, frame = index
+        if not is_tensor_collection(data) or data.batch_dims < 2:
+            return self._storage.get(index)
+        width = data.batch_size[1]
+        tensors = []
+        for key, m in self._frames_read():
+            v = data.get(key, None)
+            if type(v) is not torch.Tensor or not v.is_contiguous():
+                return self._storage.get(index)
+            tensors.append((key, m, v))
+        device = tensors[0][2].device
+        flat = (episode.to(device) * width + frame.to(device))  # [B, 3] rows of the [n_episodes * (T + 1)] view
+        batch = flat.shape[0]
+        out = TensorDict({}, batch_size=[batch], device=device)
+        for key, m, v in tensors:
+            rows = v.view(-1, *v.shape[2:]).index_select(0, flat[:, :m].reshape(-1))
+            out.set(key, rows.view(batch, m, *v.shape[2:]))
+        return out
+
+    def _sample(self, batch_size: int):
+        """torchrl's ``_sample`` with :meth:`_gather` in place of ``storage.get`` (same draws, same batch).
+
+        Used only in the default set-up (this sampler, the relabel transform alone, no
+        pinned memory, sample units or generation tracking); anything else runs torchrl's.
+        """
+        fast = (
+            isinstance(self._sampler, FutureGoalSampler)
+            and len(self._transform) == 1
+            and getattr(self, "_sample_unit", None) is None
+            and not getattr(self, "_pin_memory", False)
+            and not getattr(self._writer, "tracks_generations", False)
+            and getattr(self._collate_fn, "__name__", None) == "_collate_id"
+        )
+        if not fast:
+            return super()._sample(batch_size)
+        with self._replay_lock, self._write_lock:
+            index, info = self._sampler.sample(self._storage, batch_size)
+            info["index"] = index
+            frames = self._gather(index)
+        return self._transform(frames), info

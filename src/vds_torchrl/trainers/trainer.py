@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import json
 import logging
+import math
 import random
+import signal
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torchrl.envs import EnvBase
 from torchrl.objectives import SoftUpdate
@@ -23,6 +27,15 @@ from vds_torchrl.modules.exploration import EpsilonGaussianExploration
 from vds_torchrl.modules.networks import make_actor, make_critic, make_normalizer_module, make_policy
 from vds_torchrl.objectives.ddpg import HERDDPGLoss
 from vds_torchrl.replay.her import EpisodeReplayBuffer, rollout_to_episodes
+from vds_torchrl.trainers.checkpoint import (
+    FILENAME,
+    CheckpointError,
+    load_checkpoint,
+    resolve_checkpoint,
+    rng_state,
+    save_atomic,
+    set_rng_state,
+)
 from vds_torchrl.trainers.metrics import MetricsWriter
 
 log = logging.getLogger(__name__)
@@ -153,13 +166,31 @@ class Trainer:
         self.replay = EpisodeReplayBuffer(
             cfg.algo.buffer_size, self.T, base_env.family, relabel_probability(cfg.algo.her),
             batch_size=cfg.algo.batch_size, keys=keys, device=self.device,
+            storage=self._replay_storage(base_env),
         )
         self.curriculum = make_curriculum(
             cfg, env=base_env, agent=self.agent, replay=self.replay, gamma=self.gamma, device=self.device, keys=keys
         )
+        self.base_env = base_env
         self.train_env = self.curriculum.wrap_env(base_env)
         self.epoch, self.env_steps = 0, 0
+        self.progress = EpochProgress()
+        self.wandb_run_id: str | None = None
         self.writer: MetricsWriter | None = None
+
+    def _replay_storage(self, env: EnvBase):
+        """In-memory storage, or a memory-mapped one in the run folder above the memory budget."""
+        n_episodes = max(1, self.cfg.algo.buffer_size // self.T)
+        floats_per_frame = env.observation_dim + 2 * env.goal_dim + env.action_dim
+        nbytes = n_episodes * (self.T + 1) * (4 * floats_per_frame + 1)
+        if nbytes <= self.cfg.algo.replay_memory_budget_gb * 2**30:
+            return None
+        from torchrl.data import LazyMemmapStorage
+
+        scratch = self.run_dir / "replay_memmap"
+        log.info("replay buffer (%.1f GB) exceeds the %.1f GB budget: memory-mapped in %s",
+                 nbytes / 2**30, self.cfg.algo.replay_memory_budget_gb, scratch)
+        return LazyMemmapStorage(n_episodes, scratch_dir=str(scratch), device=self.device)
 
     # ------------------------------------------------------------------ collection
     @torch.no_grad()
@@ -185,44 +216,66 @@ class Trainer:
         self.agent.normalizer.module.update(sample.get(self.keys.observation), sample.get(self.keys.desired_goal))
 
     # ------------------------------------------------------------------ loop
-    def train_epoch(self, progress=None) -> dict[str, float]:
-        cfg = self.cfg
+    def run_cycle(self, progress: EpochProgress) -> None:
+        """Collect, store, update, let the curriculum learn, update targets."""
+        t0 = time.perf_counter()
+        rollout = self.collect()
+        progress.train_success.append(rollout.get(("next", self.keys.is_success))[:, -1].float().mean().item())
+        self.store(rollout)
+        t1 = time.perf_counter()
+        sums: dict[str, torch.Tensor] = {}
+        for _ in range(self.cfg.algo.n_batches):
+            for key, value in self.agent.update(self.replay.sample()).items():
+                sums[key] = sums.get(key, 0.0) + value
+        t2 = time.perf_counter()
+        curr_stats = self.curriculum.train_cycle(self.replay)
+        self.agent.target_updater.step()
+        t3 = time.perf_counter()
+        for key, value in {**{k: float(v) for k, v in sums.items()}, **{f"curriculum/{k}": float(v) for k, v in curr_stats.items()}}.items():
+            if not math.isfinite(value):
+                raise NonFiniteError(
+                    f"non-finite {key} ({value}) at epoch {self.epoch + 1}, cycle {progress.cycle + 1}; "
+                    f"the last good checkpoint {self.run_dir / FILENAME} is kept"
+                )
+        for key, value in sums.items():
+            progress.sums[f"train/{key}"] = progress.sums.get(f"train/{key}", 0.0) + float(value)
+            progress.counts[f"train/{key}"] = progress.counts.get(f"train/{key}", 0) + self.cfg.algo.n_batches
+        for key, value in curr_stats.items():
+            progress.sums[f"curriculum/{key}"] = progress.sums.get(f"curriculum/{key}", 0.0) + float(value)
+            progress.counts[f"curriculum/{key}"] = progress.counts.get(f"curriculum/{key}", 0) + 1
+        progress.times["time/collect_s"] = progress.times.get("time/collect_s", 0.0) + t1 - t0
+        progress.times["time/update_s"] = progress.times.get("time/update_s", 0.0) + t2 - t1
+        progress.times["time/curriculum_s"] = progress.times.get("time/curriculum_s", 0.0) + t3 - t2
+        progress.cycle += 1
+
+    def train_epoch(self) -> dict[str, float]:
+        """Run the rest of the current epoch (no files written); returns its metrics."""
         t_epoch = time.perf_counter()
-        t_collect = t_update = t_curr = 0.0
-        train_success, stats = [], []
-        for _ in range(self.n_cycles):
-            t0 = time.perf_counter()
-            rollout = self.collect()
-            train_success.append(rollout.get(("next", self.keys.is_success))[:, -1].float().mean().item())
-            self.store(rollout)
-            t1 = time.perf_counter()
-            for _ in range(cfg.algo.n_batches):
-                stats.append(self.agent.update(self.replay.sample()))
-            t2 = time.perf_counter()
-            curr_stats = self.curriculum.train_cycle(self.replay)
-            self.agent.target_updater.step()
-            t3 = time.perf_counter()
-            t_collect, t_update, t_curr = t_collect + t1 - t0, t_update + t2 - t1, t_curr + t3 - t2
-            if progress is not None:
-                progress.update(1)
-                progress.set_postfix(steps_per_s=f"{self.env_steps / max(1e-9, time.perf_counter() - self._t_start):.0f}",
-                                     train_success=f"{np.mean(train_success):.2f}")
+        while self.progress.cycle < self.n_cycles:
+            self.run_cycle(self.progress)
+        metrics = self.finish_epoch(self.progress, t_epoch)
+        self.progress = EpochProgress()
+        return metrics
+
+    def finish_epoch(self, progress: EpochProgress, t_epoch: float) -> dict[str, float]:
         t_eval = time.perf_counter()
         eval_success = self.evaluate()
         t_end = time.perf_counter()
         self.epoch += 1
-        metrics: dict[str, float] = {"epoch": self.epoch, "env_steps": self.env_steps,
-                                     "eval/success_rate": eval_success, "train/success_rate": float(np.mean(train_success))}
-        if stats:
-            for key in stats[0]:
-                metrics[f"train/{key}"] = torch.stack([s[key] for s in stats]).mean().item()
+        metrics: dict[str, float] = {
+            "epoch": self.epoch,
+            "env_steps": self.env_steps,
+            "eval/success_rate": eval_success,
+            "train/success_rate": float(np.mean(progress.train_success)) if progress.train_success else float("nan"),
+        }
+        metrics.update({k: progress.sums[k] / max(1, progress.counts[k]) for k in progress.sums})
         metrics.update({f"curriculum/{k}": v for k, v in self.curriculum.epoch_metrics().items()})
-        for k, v in curr_stats.items():
-            metrics.setdefault(f"curriculum/{k}", v)
+        metrics.update(progress.times)
+        epoch_s = t_end - t_epoch + progress.elapsed_before
         metrics.update({
-            "time/epoch_s": t_end - t_epoch, "time/collect_s": t_collect, "time/update_s": t_update,
-            "time/curriculum_s": t_curr, "time/eval_s": t_end - t_eval,
-            "time/env_steps_per_s": self.n_cycles * self.T * self.cfg.env.num_envs / (t_end - t_epoch),
+            "time/epoch_s": epoch_s,
+            "time/eval_s": t_end - t_eval,
+            "time/env_steps_per_s": self.n_cycles * self.T * self.cfg.env.num_envs / epoch_s,
         })
         return metrics
 
@@ -236,53 +289,177 @@ class Trainer:
                 entity=cfg.logger.entity, mode=cfg.logger.mode, group=group, tags=list(cfg.logger.tags),
                 job_type="train", config=OmegaConf.to_container(cfg, resolve=True),
             )
+            if self.wandb_run_id:
+                wandb_kwargs["id"] = self.wandb_run_id  # resume the same wandb run
         return MetricsWriter(self.run_dir, cfg.logger.backend, wandb_kwargs)
 
     def train(self) -> list[dict[str, float]]:
-        """Run all epochs; returns the per-epoch metrics (also written to the run folder)."""
+        """Run the remaining epochs; returns their metrics (also written to the run folder).
+
+        SIGINT/SIGTERM finish the current cycle, write a checkpoint and stop (exit via
+        :class:`Interrupted`); ``vds-train resume=<run dir>`` continues from there.
+        """
         self.writer = self.writer or self.make_writer()
+        if self.writer.wandb_run_id:
+            self.wandb_run_id = self.writer.wandb_run_id
         history = []
-        progress = None
+        bar = None
         if self.cfg.trainer.progress_bar:
             from tqdm.auto import tqdm
 
-            progress = tqdm(total=self.n_epochs * self.n_cycles, desc=f"{self.cfg.env.name}/{self.curriculum.name}", unit="cycle")
-        self._t_start = time.perf_counter()
+            bar = tqdm(total=self.n_epochs * self.n_cycles, initial=self.epoch * self.n_cycles + self.progress.cycle,
+                       desc=f"{self.cfg.env.name}/{self.curriculum.name}", unit="cycle")
+        self._stop_signal = None
+        previous = _install_signal_handlers(self._on_signal)
+        t_start, steps_start = time.perf_counter(), self.env_steps
         try:
             while self.epoch < self.n_epochs:
-                metrics = self.train_epoch(progress)
+                t_epoch = time.perf_counter()
+                while self.progress.cycle < self.n_cycles:
+                    self.run_cycle(self.progress)
+                    if bar is not None:
+                        bar.update(1)
+                        rate = (self.env_steps - steps_start) / max(1e-9, time.perf_counter() - t_start)
+                        bar.set_postfix(steps_per_s=f"{rate:.0f}", train_success=f"{np.mean(self.progress.train_success):.2f}")
+                    if self._stop_signal is not None:
+                        self.progress.elapsed_before += time.perf_counter() - t_epoch
+                        path = self.save_checkpoint()
+                        raise Interrupted(f"stopped by {self._stop_signal}; checkpoint {path}; continue with: vds-train resume={self.run_dir}")
+                metrics = self.finish_epoch(self.progress, t_epoch)
+                self.progress = EpochProgress()
                 self.writer.log(metrics)
                 history.append(metrics)
                 msg = (f"epoch {metrics['epoch']} | env_steps {metrics['env_steps']} | eval/success_rate "
                        f"{metrics['eval/success_rate']:.3f} | {metrics['time/env_steps_per_s']:.0f} steps/s")
-                (progress.write if progress is not None else print)(msg)
+                (bar.write if bar is not None else print)(msg)
                 every = self.cfg.trainer.checkpoint_every
-                if every and self.epoch % every == 0:
+                if (every and self.epoch % every == 0) or self.epoch == self.n_epochs:
                     self.save_checkpoint()
-            self.save_checkpoint()
         finally:
-            if progress is not None:
-                progress.close()
+            _restore_signal_handlers(previous)
+            if bar is not None:
+                bar.close()
             self.writer.close()
         return history
 
+    def _on_signal(self, signum, frame) -> None:
+        self._stop_signal = signal.Signals(signum).name
+
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict:
+        """Everything needed to continue this run exactly (tensors and plain values only)."""
         a = self.agent
+        n = len(self.replay)
+        replay_rows = self.replay._storage._storage[:n].to_dict() if n else {}
         return {
-            "loss": a.loss.state_dict(),  # actor, critic and their targets
+            "config": OmegaConf.to_yaml(self.cfg, resolve=True),
+            "epoch": self.epoch,
+            "env_steps": self.env_steps,
+            "progress": self.progress.state_dict(),
+            "wandb_run_id": self.wandb_run_id,
+            "loss": a.loss.state_dict(),  # actor, critic and their target copies
             "normalizer": a.normalizer.state_dict(),
             "actor_optim": a.actor_optim.state_dict(),
             "critic_optim": a.critic_optim.state_dict(),
+            "replay": {"rows": replay_rows, "n": n, "writer": self.replay._writer.state_dict()},
             "curriculum": self.curriculum.state_dict(),
-            "epoch": self.epoch,
-            "env_steps": self.env_steps,
+            "rng": {"global": rng_state(), "train_env": self.base_env.rng_state(), "eval_env": self.eval_env.rng_state()},
         }
 
+    def load_state_dict(self, state: dict) -> None:
+        a = self.agent
+        try:
+            a.loss.load_state_dict(state["loss"])
+            a.normalizer.load_state_dict(state["normalizer"])
+            a.actor_optim.load_state_dict(state["actor_optim"])
+            a.critic_optim.load_state_dict(state["critic_optim"])
+            replay = state["replay"]
+            self.replay.empty()
+            if replay["n"]:
+                rows = TensorDict(replay["rows"], batch_size=[replay["n"], self.T + 1], device=self.device)
+                self.replay.extend(rows)
+            self.replay._writer.load_state_dict(replay["writer"])
+            self.curriculum.load_state_dict(state["curriculum"])
+            self.epoch, self.env_steps = int(state["epoch"]), int(state["env_steps"])
+            self.progress = EpochProgress.from_state(state["progress"])
+            self.wandb_run_id = state.get("wandb_run_id")
+            set_rng_state(state["rng"]["global"])
+            self.base_env.set_rng_state(state["rng"]["train_env"])
+            self.eval_env.set_rng_state(state["rng"]["eval_env"])
+        except (KeyError, RuntimeError, ValueError) as err:
+            raise CheckpointError(f"checkpoint does not match this run's config ({type(err).__name__}: {str(err)[:200]})") from None
+
     def save_checkpoint(self) -> Path:
-        """Write ``checkpoint.pt`` atomically (temp file + rename)."""
-        path = self.run_dir / "checkpoint.pt"
-        tmp = path.with_suffix(".pt.tmp")
-        torch.save(self.state_dict(), tmp)
-        tmp.replace(path)
-        return path
+        """Write ``checkpoint.pt`` atomically; on failure (e.g. disk full) the previous one stays."""
+        path = self.run_dir / FILENAME
+        try:
+            return save_atomic(self.state_dict(), path)
+        except OSError as err:
+            log.error("could not write checkpoint %s (%s); the previous checkpoint is intact", path, err)
+            raise
+
+    def resume_from(self, path: str | Path) -> None:
+        """Load a checkpoint and cut the run folder's metric files back to its epoch."""
+        path = resolve_checkpoint(path)
+        self.load_state_dict(load_checkpoint(path))
+        truncate_metric_files(self.run_dir, self.epoch)
+        log.info("resumed %s at epoch %d, cycle %d", path, self.epoch, self.progress.cycle)
+
+
+@dataclass
+class EpochProgress:
+    """Accumulators of the epoch in progress (checkpointed, so a stopped epoch can continue)."""
+
+    cycle: int = 0
+    train_success: list = field(default_factory=list)
+    sums: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)
+    times: dict = field(default_factory=dict)
+    elapsed_before: float = 0.0
+
+    def state_dict(self) -> dict:
+        return {"cycle": self.cycle, "train_success": list(self.train_success), "sums": dict(self.sums),
+                "counts": dict(self.counts), "times": dict(self.times), "elapsed_before": self.elapsed_before}
+
+    @classmethod
+    def from_state(cls, state: dict) -> EpochProgress:
+        return cls(**state)
+
+
+class Interrupted(RuntimeError):
+    """Stopped by SIGINT/SIGTERM after writing a checkpoint."""
+
+
+class NonFiniteError(RuntimeError):
+    """A loss or value became NaN/inf; the message names it and the epoch."""
+
+
+def truncate_metric_files(run_dir: Path, epoch: int) -> None:
+    """Drop metric lines of epochs after ``epoch`` (they are redone on resume)."""
+    jsonl = Path(run_dir) / "metrics.jsonl"
+    if jsonl.exists():
+        keep = [line for line in jsonl.read_text().splitlines() if line.strip() and json.loads(line).get("epoch", 0) <= epoch]
+        tmp = jsonl.with_name(jsonl.name + ".tmp")
+        tmp.write_text("".join(line + "\n" for line in keep))
+        tmp.replace(jsonl)
+    csv_path = Path(run_dir) / "metrics.csv"
+    if csv_path.exists():
+        lines = csv_path.read_text().splitlines()
+        if lines:
+            header, rows = lines[0], lines[1:]
+            col = header.split(",").index("epoch") if "epoch" in header.split(",") else 0
+            rows = [r for r in rows if r and float(r.split(",")[col]) <= epoch]
+            tmp = csv_path.with_name(csv_path.name + ".tmp")
+            tmp.write_text("\n".join([header, *rows]) + "\n")
+            tmp.replace(csv_path)
+
+
+def _install_signal_handlers(handler):
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+
+def _restore_signal_handlers(previous) -> None:
+    for sig, old in (previous or {}).items():
+        signal.signal(sig, old)

@@ -1,0 +1,479 @@
+"""Training-loop env steps per second on FetchPush-v4, beside its roofline and SB3.
+
+Schedule (Baselines HER): 2 envs, cycles of 100 env steps (one 50-step episode per
+env) followed by 40 DDPG updates of batch 256 and one target update. Measured in one
+process, in interleaved rounds so that a load change on the machine hits all of them:
+
+* ``ours``: ``Trainer(cfg).train_epoch()`` (env=fetch_push, uniform curriculum); the
+  rate counts the cycles only (collect + store + updates + target update, from the
+  trainer's ``time/*`` metrics), not the epoch's evaluation rollouts (reported apart).
+* ``roofline``: the unwrapped gymnasium-robotics env's ``step`` with random actions
+  (``t_env``) and one DDPG update written directly in torch on the same networks
+  (3 x 256 actor and critic, batch 256, Adam, clipped TD target from target nets,
+  action L2, input normaliser; ``t_update``):
+  ``roofline = 100 / (100 * t_env + 40 * t_update)``.
+* ``sb3`` (when stable-baselines3 is importable): DDPG + HerReplayBuffer (future,
+  n_sampled_goal=4), net_arch [256, 256, 256], batch 256, train_freq 100 steps with
+  40 gradient steps, 1 env, for as many env steps as ours per round.
+
+Each figure is the median over rounds. ``breakdown`` splits a cycle of ours into
+collect (policy + env plumbing, with the simulator's share), store, sample, update,
+target/curriculum and other, from timers wrapped around the trainer's own methods;
+``profile_top`` lists the top functions of a cProfile of a few cycles.
+
+    python benchmarks/throughput.py [--quick] [--threads N] [--no-sb3] [--out PATH]
+
+Writes ``benchmarks/results/throughput.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import cProfile
+import json
+import os
+import platform
+import pstats
+import statistics
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+ENV_ID = "FetchPush-v4"
+T = 50
+NUM_ENVS = 2
+STEPS_PER_CYCLE = NUM_ENVS * T  # 100
+UPDATES_PER_CYCLE = 40
+BATCH = 256
+HIDDEN, LAYERS = 256, 3
+TARGET_VS_SB3 = 2.0
+TARGET_VS_ROOFLINE = 0.8
+PARTS = ("collect", "store", "sample", "update", "target_and_curriculum", "other")
+RESULTS = Path(__file__).resolve().parent / "results" / "throughput.json"
+
+
+# ---------------------------------------------------------------------------- helpers
+class Timers:
+    """Wall-clock and process-CPU seconds accumulated per name by wrapped callables."""
+
+    def __init__(self) -> None:
+        self.s: dict[str, float] = defaultdict(float)
+        self.n: dict[str, int] = defaultdict(int)
+
+    def wrap(self, obj, attr: str, name: str) -> None:
+        """Replace ``obj.attr`` (instance attribute) by a timed call of the original."""
+        orig = getattr(obj, attr)
+
+        def timed(*args, **kwargs):
+            t0, c0 = time.perf_counter(), time.process_time()
+            try:
+                return orig(*args, **kwargs)
+            finally:
+                self.s[name] += time.perf_counter() - t0
+                self.s[f"cpu_{name}"] += time.process_time() - c0
+                self.n[name] += 1
+
+        setattr(obj, attr, timed)
+
+    def snapshot(self) -> dict[str, float]:
+        return dict(self.s)
+
+
+class Clock:
+    """Wall-clock and process-CPU seconds of a block."""
+
+    def __enter__(self) -> Clock:
+        self.t0, self.c0 = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.wall, self.cpu = time.perf_counter() - self.t0, time.process_time() - self.c0
+
+
+def diff(after: dict[str, float], before: dict[str, float]) -> dict[str, float]:
+    return {k: v - before.get(k, 0.0) for k, v in after.items()}
+
+
+def load_average() -> float | None:
+    try:
+        return os.getloadavg()[0]
+    except OSError:
+        return None
+
+
+# ---------------------------------------------------------------------------- ours
+def make_trainer(run_dir: str, n_cycles: int, device: str, threads: int | None, seed: int = 0):
+    from hydra import compose, initialize_config_dir
+
+    from vds_torchrl.cli import config_dir
+    from vds_torchrl.config import register_configs
+    from vds_torchrl.trainers.trainer import Trainer
+
+    register_configs()
+    overrides = [
+        "env=fetch_push", "algo=ddpg_her", "curriculum=uniform", "logger=none", "trainer.progress_bar=false",
+        f"trainer.n_cycles={n_cycles}", "trainer.n_test_rollouts=1", f"device={device}", f"seed={seed}",
+        f"env.num_envs={NUM_ENVS}", f"algo.n_batches={UPDATES_PER_CYCLE}", f"algo.batch_size={BATCH}",
+    ]
+    if threads:
+        overrides.append(f"trainer.num_threads={threads}")
+    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+        cfg = compose("config", overrides=overrides)
+    return Trainer(cfg, run_dir)
+
+
+def instrument(trainer) -> Timers:
+    timers = Timers()
+    timers.wrap(trainer, "collect", "collect")
+    timers.wrap(trainer, "store", "store")
+    timers.wrap(trainer.replay, "sample", "sample")
+    timers.wrap(trainer.agent, "update", "update")
+    timers.wrap(trainer, "evaluate", "evaluate")
+    timers.wrap(trainer.agent.target_updater, "step", "target_and_curriculum")
+    timers.wrap(trainer.curriculum, "train_cycle", "target_and_curriculum")
+    base_env = getattr(trainer.train_env, "base_env", trainer.train_env)
+    for sim in base_env.simulators:
+        timers.wrap(sim, "step", "env_sim")
+    return timers
+
+
+def trainer_round(trainer, timers: Timers, n_cycles: int) -> dict[str, float]:
+    """One ``train_epoch`` of ``n_cycles`` cycles: rates and per-cycle ms breakdown.
+
+    Wall-clock figures come from the trainer's ``time/*`` metrics and the wrapped
+    methods; ``cpu_*`` figures are process CPU time (the epoch minus its evaluation),
+    which a busy machine's time-slicing does not inflate when torch runs one thread.
+    """
+    trainer.n_cycles = n_cycles
+    before = timers.snapshot()
+    with Clock() as clock:
+        m = trainer.train_epoch()
+    d = diff(timers.snapshot(), before)
+    cycles_s = m["time/collect_s"] + m["time/update_s"] + m["time/curriculum_s"]
+    cycles_cpu = clock.cpu - d.get("cpu_evaluate", 0.0)
+    per = 1e3 / n_cycles  # seconds over the round -> ms per cycle
+    out = {"env_steps_per_s": n_cycles * STEPS_PER_CYCLE / cycles_s,
+           "cpu_env_steps_per_s": n_cycles * STEPS_PER_CYCLE / cycles_cpu}
+    for prefix, total in (("", cycles_s), ("cpu_", cycles_cpu)):
+        parts = {f"{prefix}{k}_ms": d.get(f"{prefix}{k}", 0.0) * per for k in PARTS[:-1]}
+        parts[f"{prefix}other_ms"] = total * per - sum(parts.values())
+        parts[f"{prefix}collect_env_sim_ms"] = d.get(f"{prefix}env_sim", 0.0) * per
+        parts[f"{prefix}cycle_ms"] = total * per
+        out.update(parts)
+    out["eval_ms_per_rollout"] = m["time/eval_s"] * 1e3 / trainer.cfg.trainer.n_test_rollouts
+    return out
+
+
+# ---------------------------------------------------------------------------- roofline
+def mlp(i: int, o: int) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for _ in range(LAYERS):
+        layers += [nn.Linear(i, HIDDEN), nn.ReLU()]
+        i = HIDDEN
+    layers.append(nn.Linear(i, o))
+    return nn.Sequential(*layers)
+
+
+class PureDDPG:
+    """The Baselines-HER DDPG update in plain torch (no tensordict, no torchrl)."""
+
+    def __init__(self, obs_dim: int, goal_dim: int, act_dim: int, max_u: float, gamma: float, device: str) -> None:
+        d = obs_dim + goal_dim
+        self.actor, self.critic = mlp(d, act_dim).to(device), mlp(d + act_dim, 1).to(device)
+        self.actor_t, self.critic_t = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
+        for p in (*self.actor_t.parameters(), *self.critic_t.parameters()):
+            p.requires_grad_(False)
+        self.opt_a = torch.optim.Adam(self.actor.parameters(), lr=1e-3)
+        self.opt_c = torch.optim.Adam(self.critic.parameters(), lr=1e-3)
+        # detached views share storage, so they follow the in-place Adam steps
+        self.critic_detached = {k: v.detach() for k, v in self.critic.named_parameters()}
+        self.max_u, self.gamma, self.clip = max_u, gamma, (-1.0 / (1.0 - gamma), 0.0)
+        g = torch.Generator().manual_seed(0)
+        self.mean = torch.zeros(d, device=device)
+        self.std = torch.ones(d, device=device)
+        self.o = torch.randn(BATCH, obs_dim, generator=g).to(device)
+        self.o2 = torch.randn(BATCH, obs_dim, generator=g).to(device)
+        self.g = torch.randn(BATCH, goal_dim, generator=g).to(device)
+        self.u = (torch.rand(BATCH, act_dim, generator=g) * 2 - 1).to(device) * max_u
+        self.r = -(torch.rand(BATCH, 1, generator=g) < 0.9).float().to(device)
+
+    def norm(self, o: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([o.clamp(-200, 200), g.clamp(-200, 200)], dim=-1)
+        return ((x - self.mean) / self.std).clamp(-5, 5)
+
+    def pi(self, net: nn.Module, x: torch.Tensor) -> torch.Tensor:
+        return self.max_u * torch.tanh(net(x))
+
+    def update(self) -> None:
+        x, x2 = self.norm(self.o, self.g), self.norm(self.o2, self.g)
+        with torch.no_grad():
+            a2 = self.pi(self.actor_t, x2)
+            q2 = self.critic_t(torch.cat([x2, a2 / self.max_u], dim=-1))
+            y = (self.r + self.gamma * q2).clamp(*self.clip)
+        q = self.critic(torch.cat([x, self.u / self.max_u], dim=-1))
+        loss_c = (q - y).pow(2).mean()
+        a = self.pi(self.actor, x)
+        q_pi = torch.func.functional_call(self.critic, self.critic_detached, (torch.cat([x, a / self.max_u], dim=-1),))
+        loss_a = -q_pi.mean() + (a / self.max_u).pow(2).mean()
+        self.opt_c.zero_grad(set_to_none=True)
+        self.opt_a.zero_grad(set_to_none=True)
+        (loss_c + loss_a).backward()
+        self.opt_c.step()
+        self.opt_a.step()
+
+
+def raw_env():
+    import gymnasium as gym
+
+    from vds_torchrl.envs.robotics import _register_robotics
+
+    _register_robotics()
+    env = gym.make(ENV_ID).unwrapped
+    env.reset(seed=0)
+    return env
+
+
+def time_raw_env(env, rng: np.random.Generator, n: int, state: dict) -> tuple[float, float]:
+    """Mean (wall, CPU) seconds of ``env.step`` (random actions); resets every T steps, not timed."""
+    actions = rng.uniform(-1, 1, size=(n, env.action_space.shape[0]))
+    wall = cpu = 0.0
+    for i in range(n):
+        if state["t"] == T:
+            env.reset()
+            state["t"] = 0
+        with Clock() as c:
+            env.step(actions[i])
+        wall, cpu = wall + c.wall, cpu + c.cpu
+        state["t"] += 1
+    return wall / n, cpu / n
+
+
+def time_pure_update(model: PureDDPG, n: int) -> tuple[float, float]:
+    """Mean (wall, CPU) seconds of one pure-torch update."""
+    with Clock() as c:
+        for _ in range(n):
+            model.update()
+    return c.wall / n, c.cpu / n
+
+
+# ---------------------------------------------------------------------------- SB3
+def make_sb3(seed: int = 0):
+    try:
+        import gymnasium as gym
+        from stable_baselines3 import DDPG, HerReplayBuffer
+        from stable_baselines3.common.noise import NormalActionNoise
+    except ImportError:
+        return None
+    from vds_torchrl.envs.robotics import _register_robotics
+
+    _register_robotics()
+    env = gym.make(ENV_ID)
+    n_act = env.action_space.shape[0]
+    return DDPG(
+        "MultiInputPolicy", env,
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"),
+        policy_kwargs=dict(net_arch=[HIDDEN] * LAYERS),
+        batch_size=BATCH, train_freq=(STEPS_PER_CYCLE, "step"), gradient_steps=UPDATES_PER_CYCLE,
+        learning_starts=STEPS_PER_CYCLE, buffer_size=1_000_000,
+        action_noise=NormalActionNoise(np.zeros(n_act), 0.2 * np.ones(n_act)),
+        device="cpu", verbose=0, seed=seed,
+    )
+
+
+def sb3_round(model, steps: int) -> tuple[float, float]:
+    """(wall, CPU) env steps per second of ``steps`` more steps of ``model.learn``."""
+    with Clock() as c:
+        model.learn(total_timesteps=steps, reset_num_timesteps=False, progress_bar=False)
+    return steps / c.wall, steps / c.cpu
+
+
+def roofline(t_env: float, t_update: float) -> float:
+    return STEPS_PER_CYCLE / (STEPS_PER_CYCLE * t_env + UPDATES_PER_CYCLE * t_update)
+
+
+# ---------------------------------------------------------------------------- profile
+def profile_cycles(trainer, n_cycles: int, top: int = 15) -> list[dict[str, object]]:
+    """Top functions by own time over ``n_cycles`` cycles (cProfile, so ms are inflated)."""
+    trainer.n_cycles = n_cycles
+    prof = cProfile.Profile()
+    prof.enable()
+    trainer.train_epoch()
+    prof.disable()
+    stats = pstats.Stats(prof)
+    total = sum(v[2] for v in stats.stats.values())
+    rows = []
+    for (file, line, fn), (_, ncalls, tottime, cumtime, _) in sorted(stats.stats.items(), key=lambda kv: -kv[1][2])[:top]:
+        short = file.split("site-packages/")[-1].split("src/")[-1]
+        rows.append({
+            "function": f"{short}:{line}({fn})", "calls_per_cycle": ncalls / n_cycles,
+            "tottime_ms_per_cycle": 1e3 * tottime / n_cycles, "cumtime_ms_per_cycle": 1e3 * cumtime / n_cycles,
+            "share_of_profiled": tottime / total,
+        })
+    return rows
+
+
+# ---------------------------------------------------------------------------- main
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="fewer, shorter rounds (under a minute)")
+    parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: leave torch's default)")
+    parser.add_argument("--device", default="cpu", help="device of our trainer and the pure-torch update (default cpu)")
+    parser.add_argument("--no-sb3", action="store_true", help="skip stable-baselines3 even if installed")
+    parser.add_argument("--no-profile", action="store_true", help="skip the cProfile pass")
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args()
+    os.environ.setdefault("RL_WARNINGS", "0")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+
+    rounds, cycles = (2, 2) if args.quick else (6, 4)
+    load_start = load_average()
+    t_start = time.perf_counter()
+
+    run_dir = tempfile.mkdtemp(prefix="vds_throughput_")
+    trainer = make_trainer(run_dir, n_cycles=3, device=args.device, threads=args.threads)
+    trainer.train_epoch()  # warm-up: fills the buffer past one batch, first updates
+    timers = instrument(trainer)
+    trainer_round(trainer, timers, 1)  # warm the wrappers
+
+    env = raw_env()
+    env_state, rng = {"t": 0}, np.random.default_rng(0)
+    time_raw_env(env, rng, 50, env_state)
+    pure = PureDDPG(env.observation_space["observation"].shape[0], env.observation_space["desired_goal"].shape[0],
+                    env.action_space.shape[0], float(env.action_space.high[0]), 1.0 - 1.0 / T, args.device)
+    time_pure_update(pure, 10)
+
+    sb3 = None if args.no_sb3 else make_sb3()
+    if sb3 is not None:
+        sb3.learn(total_timesteps=2 * STEPS_PER_CYCLE, progress_bar=False)  # warm-up past learning_starts
+
+    per_round: dict[str, list] = defaultdict(list)
+    for r in range(rounds):
+        for k, v in trainer_round(trainer, timers, cycles).items():
+            per_round[k].append(v)
+        t_env = time_raw_env(env, rng, 200, env_state)
+        t_upd = time_pure_update(pure, UPDATES_PER_CYCLE)
+        for prefix, i in (("", 0), ("cpu_", 1)):
+            per_round[f"{prefix}t_env_ms"].append(1e3 * t_env[i])
+            per_round[f"{prefix}t_update_ms"].append(1e3 * t_upd[i])
+            per_round[f"{prefix}roofline_env_steps_per_s"].append(roofline(t_env[i], t_upd[i]))
+        line = (f"round {r + 1}/{rounds} (wall | cpu): ours {per_round['env_steps_per_s'][-1]:6.1f} | "
+                f"{per_round['cpu_env_steps_per_s'][-1]:6.1f}   roofline {per_round['roofline_env_steps_per_s'][-1]:6.1f} | "
+                f"{per_round['cpu_roofline_env_steps_per_s'][-1]:6.1f}")
+        if sb3 is not None:
+            wall, cpu = sb3_round(sb3, cycles * STEPS_PER_CYCLE)
+            per_round["sb3_env_steps_per_s"].append(wall)
+            per_round["cpu_sb3_env_steps_per_s"].append(cpu)
+            line += f"   sb3 {wall:6.1f} | {cpu:6.1f}"
+        print(line + "  steps/s", flush=True)
+
+    med = {k: statistics.median(v) for k, v in per_round.items()}
+
+    def summary(prefix: str) -> dict[str, object]:
+        """Headline figures and the per-cycle breakdown, wall-clock (``""``) or CPU time (``"cpu_"``)."""
+        p = prefix
+        ours = med[f"{p}env_steps_per_s"]
+        roof = roofline(med[f"{p}t_env_ms"] / 1e3, med[f"{p}t_update_ms"] / 1e3)
+        out: dict[str, object] = {
+            "env_steps_per_s": ours, "roofline_env_steps_per_s": roof, "ratio_vs_roofline": ours / roof,
+        }
+        if sb3 is not None:
+            out["sb3_env_steps_per_s"] = med[f"{p}sb3_env_steps_per_s"]
+            out["ratio_vs_sb3"] = ours / med[f"{p}sb3_env_steps_per_s"]
+        cycle = med[f"{p}cycle_ms"]
+        b: dict[str, object] = {f"{k}_ms": med[f"{p}{k}_ms"] for k in PARTS}
+        b["cycle_ms"] = cycle
+        b["share"] = {k: med[f"{p}{k}_ms"] / cycle for k in PARTS}
+        b["collect_env_sim_ms"] = med[f"{p}collect_env_sim_ms"]
+        b["collect_policy_and_plumbing_ms"] = med[f"{p}collect_ms"] - med[f"{p}collect_env_sim_ms"]
+        b["ours_update_ms_each"] = med[f"{p}update_ms"] / UPDATES_PER_CYCLE
+        b["ours_sample_ms_each"] = med[f"{p}sample_ms"] / UPDATES_PER_CYCLE
+        b["pure_update_ms_each"] = med[f"{p}t_update_ms"]
+        b["raw_env_step_ms"] = med[f"{p}t_env_ms"]
+        b["roofline_cycle_ms"] = STEPS_PER_CYCLE * med[f"{p}t_env_ms"] + UPDATES_PER_CYCLE * med[f"{p}t_update_ms"]
+        b["excess_over_roofline_ms"] = {
+            "collect: policy, exploration, env.rollout plumbing": b["collect_policy_and_plumbing_ms"],
+            "collect: simulator, ours minus 100 x raw step": med[f"{p}collect_env_sim_ms"] - STEPS_PER_CYCLE * med[f"{p}t_env_ms"],
+            "store: extend + normaliser update": med[f"{p}store_ms"],
+            "sample: 40 HER batches": med[f"{p}sample_ms"],
+            "update: 40 x (ours - pure torch)": med[f"{p}update_ms"] - UPDATES_PER_CYCLE * med[f"{p}t_update_ms"],
+            "target update + curriculum": med[f"{p}target_and_curriculum_ms"],
+            "other: loop, success .item()": med[f"{p}other_ms"],
+        }
+        out["breakdown"] = b
+        return out
+
+    wall, cpu = summary(""), summary("cpu_")
+    eval_ms = med["eval_ms_per_rollout"]
+    # a Baselines epoch: 50 cycles + 10 test rollouts per env
+    epoch_rate = 50 * STEPS_PER_CYCLE / (50 * med["cycle_ms"] / 1e3 + 10 * eval_ms / 1e3)
+
+    result: dict[str, object] = {"env_id": ENV_ID, "quick": args.quick, "clock": "wall"}
+    result.update({k: v for k, v in wall.items() if k != "breakdown"})
+    result["target_ratio_vs_roofline"] = TARGET_VS_ROOFLINE
+    if sb3 is not None:
+        import stable_baselines3
+
+        result["target_ratio_vs_sb3"] = TARGET_VS_SB3
+        result["sb3_version"] = stable_baselines3.__version__
+    result["breakdown"] = wall["breakdown"]
+    result["cpu_time"] = cpu
+    result.update({
+        "epoch_env_steps_per_s_with_eval": epoch_rate,
+        "torch_threads": torch.get_num_threads(),
+        "threads_flag": args.threads,
+        "device": args.device,
+        "rounds": rounds,
+        "cycles_per_round": cycles,
+        "per_round": {k: per_round[k] for k in (
+            "env_steps_per_s", "roofline_env_steps_per_s", "sb3_env_steps_per_s",
+            "cpu_env_steps_per_s", "cpu_roofline_env_steps_per_s", "cpu_sb3_env_steps_per_s") if k in per_round},
+        "torch": torch.__version__,
+        "cpu_count": os.cpu_count(),
+        "machine": platform.processor() or platform.machine(),
+        "load_average_start": load_start,
+        "load_average_end": load_average(),
+    })
+    if not args.no_profile:
+        result["profile_top"] = profile_cycles(trainer, cycles)
+    result["wall_s"] = time.perf_counter() - t_start
+
+    for name, s in (("wall clock", wall), ("process CPU time", cpu)):
+        b = s["breakdown"]
+        print(f"\n[{name}]")
+        print(f"ours      {s['env_steps_per_s']:8.1f} env-steps/s  (training cycles only)")
+        print(f"roofline  {s['roofline_env_steps_per_s']:8.1f} env-steps/s  (t_env {b['raw_env_step_ms']:.2f} ms, "
+              f"t_update {b['pure_update_ms_each']:.2f} ms) -> ours/roofline {s['ratio_vs_roofline']:.2f} (target >= {TARGET_VS_ROOFLINE})")
+        if sb3 is not None:
+            print(f"sb3       {s['sb3_env_steps_per_s']:8.1f} env-steps/s  -> ours/sb3 {s['ratio_vs_sb3']:.2f} (target >= {TARGET_VS_SB3})")
+        else:
+            print("sb3       not run (stable-baselines3 not importable, or --no-sb3)")
+        print(f"per cycle of 100 env steps: {b['cycle_ms']:.0f} ms (roofline {b['roofline_cycle_ms']:.0f} ms)")
+        for k in PARTS:
+            print(f"  {k:24s} {b[f'{k}_ms']:8.1f} ms  ({b['share'][k]:5.1%})")
+        print(f"  collect = simulator {b['collect_env_sim_ms']:.1f} ms + policy/plumbing {b['collect_policy_and_plumbing_ms']:.1f} ms;"
+              f" update each: ours {b['ours_update_ms_each']:.2f} ms vs pure torch {b['pure_update_ms_each']:.2f} ms;"
+              f" sample each {b['ours_sample_ms_each']:.2f} ms")
+        print("  excess over roofline: " + ", ".join(f"{k.split(':')[0]} {v:+.0f}" for k, v in b["excess_over_roofline_ms"].items()))
+    print(f"\nBaselines epoch incl. 10 eval rollouts per env (wall): {epoch_rate:.1f} env-steps/s")
+    if "profile_top" in result:
+        print("top functions by own time (cProfile, inflated by the profiler):")
+        for row in result["profile_top"][:10]:
+            print(f"  {row['tottime_ms_per_cycle']:7.1f} ms/cycle  {row['function']}")
+    busy = load_start is not None and load_start > (os.cpu_count() or 1) - torch.get_num_threads() + 0.5
+    print(f"torch threads {torch.get_num_threads()}, load average {load_start} -> {result['load_average_end']}"
+          + ("  (machine busy: trust the CPU-time figures, and --threads 1)" if busy else ""))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,318 @@
+"""What VDS costs on top of the HER baseline: proposal latency and epoch wall time.
+
+1. ``proposal_ms``: the work the VDS transform adds to one reset of the 2 FetchPush
+   training envs (N = 1000 candidates each, K = 3 members, 3 x 256 networks): candidate
+   draw, one batched policy + ensemble call on the 2 * 1000 (s0, g) pairs, std, f,
+   sampling, goal write-back. Timed on ``VDSGoalTransform._reset`` with a fixed base-env
+   reset tensordict, so the simulator's own reset is not counted.
+   ``proposal_roofline_ms``: a bare pure-torch forward of the same actor and the same K
+   critics (with their input normalisation) on the same 2000 inputs, the faster of a
+   Python loop over the K critics and a hand-written stacked ``baddbmm`` forward.
+   Calls of the three are interleaved one by one so that load changes on the machine hit
+   all of them; the headline numbers are medians (minimums are reported too).
+2. ``epoch_time_ratio_{paper,light}``: wall time of a FetchPush epoch (50 cycles of
+   collect + store + 40 DDPG updates + curriculum training + target update, then 10 test
+   rollouts per env) with ``curriculum=vds`` (paper preset: 100 ensemble updates of
+   1000 per member per cycle) or ``curriculum=vds_light`` (40 x 256), divided by the same
+   with ``curriculum=uniform``. The three trainers run in interleaved rounds in this one
+   process; the epoch time is estimated from the measured cycles as
+   ``50 * median cycle time + 10 * test-rollout time`` (``--quick``: 2 cycles each, no
+   warm-up cycle, and the paper preset with 10 of its 100 ensemble updates per cycle, its
+   curriculum time scaled by 10; the full mode runs 15 whole cycles each
+   after a warm-up round).
+
+    python benchmarks/vds_overhead.py [--quick] [--threads N] [--out PATH]
+
+Runs on one torch thread by default (the paper trains on 1 CPU); ``--threads 0`` keeps
+torch's default.
+
+Writes ``benchmarks/results/vds_overhead.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from tensordict import TensorDict
+from torch import nn
+from torchrl.envs import TransformedEnv
+
+ENV_ID, ENV_NAME = "FetchPush-v4", "fetch_push"
+NUM_ENVS, N_CANDIDATES, MEMBERS = 2, 1000, 3
+N_CYCLES_EPOCH, N_TEST_ROLLOUTS = 50, 10
+TARGET_PROPOSAL_VS_ROOFLINE = 1.3
+RESULTS = Path(__file__).resolve().parent / "results" / "vds_overhead.json"
+
+
+def compose_cfg(curriculum: str, overrides: list[str]):
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from vds_torchrl.cli import config_dir
+    from vds_torchrl.config import register_configs
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+        return compose("config", overrides=[f"env={ENV_NAME}", f"curriculum={curriculum}", "logger=none", *overrides])
+
+
+# ---------------------------------------------------------------------------- proposal
+def linear_stack(module: nn.Module) -> list[nn.Linear]:
+    return [m for m in module.modules() if isinstance(m, nn.Linear)]
+
+
+def bare_mlp(layers: list[tuple[torch.Tensor, torch.Tensor]], x: torch.Tensor) -> torch.Tensor:
+    for i, (w, b) in enumerate(layers):
+        x = F.linear(x, w, b)
+        if i < len(layers) - 1:
+            x = torch.relu(x)
+    return x
+
+
+def make_roofline(agent, ensemble, max_u: float):
+    """Two pure-torch forwards of actor + K critics: a loop over critics and a stacked bmm."""
+    norm = agent.normalizer.module
+    actor = [(m.weight.detach(), m.bias.detach()) for m in linear_stack(agent.actor.module)]
+    critics = [[(m.weight.detach(), m.bias.detach()) for m in linear_stack(ensemble.member(e))] for e in range(MEMBERS)]
+    stacked = [
+        (torch.stack([c[i][0].t() for c in critics]).contiguous(), torch.stack([c[i][1] for c in critics]).unsqueeze(1))
+        for i in range(len(critics[0]))
+    ]
+    en = ensemble.normalizer
+    o_mean, o_std = en.obs.mean.unsqueeze(1), en.obs.std.unsqueeze(1)
+    g_mean, g_std = en.goal.mean.unsqueeze(1), en.goal.std.unsqueeze(1)
+    clip, clip_obs = en.obs.clip, en.clip_obs
+
+    def policy(obs, goal):
+        x = torch.cat([norm.obs(obs.clamp(-clip_obs, clip_obs)), norm.goal(goal.clamp(-clip_obs, clip_obs))], -1)
+        return max_u * torch.tanh(bare_mlp(actor, x))
+
+    def member_inputs(obs, goal):
+        o = ((obs.clamp(-clip_obs, clip_obs) - o_mean) / o_std).clamp(-clip, clip)
+        g = ((goal.clamp(-clip_obs, clip_obs) - g_mean) / g_std).clamp(-clip, clip)
+        return o, g  # [K, B, .]
+
+    @torch.no_grad()
+    def loop(obs, goal):
+        u = policy(obs, goal) / max_u
+        o, g = member_inputs(obs, goal)
+        return torch.stack([bare_mlp(critics[e], torch.cat([o[e], g[e], u], -1)) for e in range(MEMBERS)])
+
+    @torch.no_grad()
+    def bmm(obs, goal):
+        u = policy(obs, goal) / max_u
+        o, g = member_inputs(obs, goal)
+        x = torch.cat([o, g, u.expand(MEMBERS, *u.shape)], -1)
+        for i, (w, b) in enumerate(stacked):
+            x = torch.baddbmm(b, x, w)
+            if i < len(stacked) - 1:
+                x = torch.relu(x)
+        return x
+
+    return loop, bmm
+
+
+def bench_proposal(n_calls: int) -> dict:
+    from vds_torchrl.curriculum.vds import VDSGoalTransform
+    from vds_torchrl.envs.factory import make_env
+    from vds_torchrl.keys import DEFAULT_KEYS as K
+    from vds_torchrl.modules.ensemble import EnsembleQFunction
+    from vds_torchrl.trainers.trainer import build_agent
+
+    torch.manual_seed(0)
+    cfg = compose_cfg("vds", ["device=cpu"])
+    env = make_env(ENV_ID, num_envs=NUM_ENVS, seed=0)
+    agent = build_agent(env, cfg, 0.98, torch.device("cpu"))
+    a = cfg.algo
+    ensemble = EnsembleQFunction(
+        env.observation_dim, env.goal_dim, env.action_dim, env.max_action, MEMBERS, a.hidden, a.layers
+    )
+    # non-trivial normaliser statistics, as after some training
+    obs = torch.randn(MEMBERS, 500, env.observation_dim) * 0.1 + 1.0
+    goal = torch.randn(MEMBERS, 500, env.goal_dim) * 0.1 + 1.0
+    ensemble.normalizer.update(obs, goal)
+    agent.normalizer.module.update(obs[0], goal[0])
+    transform = VDSGoalTransform(ensemble, agent.policy, N_CANDIDATES)
+    tenv = TransformedEnv(env, transform)
+    reset_td = env.reset()
+    source = reset_td.empty()
+    # the roofline's inputs: the same 2 x 1000 (s0, g) pairs the proposal scores
+    cand = env.sample_goal_candidates(N_CANDIDATES)
+    s0 = reset_td[K.observation].unsqueeze(1).expand(-1, N_CANDIDATES, -1).reshape(-1, env.observation_dim)
+    g = cand.reshape(-1, env.goal_dim)
+    loop, bmm = make_roofline(agent, ensemble, env.max_action)
+
+    # sanity: all three compute the same Q values
+    with torch.no_grad():
+        td = TensorDict({K.observation: s0, K.desired_goal: g}, [s0.shape[0]])
+        q = ensemble(s0, g, agent.policy(td)[K.action])
+    torch.testing.assert_close(loop(s0, g), q, rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(bmm(s0, g), q, rtol=1e-4, atol=1e-4)
+
+    fns = {
+        "proposal": lambda: transform._reset(source, reset_td.clone()),
+        "roofline_loop": lambda: loop(s0, g),
+        "roofline_bmm": lambda: bmm(s0, g),
+    }
+    for fn in fns.values():  # warm-up (allocator, MKL/oneDNN kernels)
+        for _ in range(3):
+            fn()
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(n_calls):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append((time.perf_counter() - t0) * 1e3)
+    tenv.close()
+    med = {k: statistics.median(v) for k, v in times.items()}
+    mins = {k: min(v) for k, v in times.items()}
+    roof = min(med["roofline_loop"], med["roofline_bmm"])
+    return {
+        "proposal_ms": med["proposal"],
+        "proposal_roofline_ms": roof,
+        "proposal_vs_roofline": med["proposal"] / roof,
+        "proposal_detail_ms": {"median": med, "min": mins, "calls": n_calls},
+    }
+
+
+# ---------------------------------------------------------------------------- epoch time
+def make_trainer(curriculum: str, run_dir: str, n_cycles: int, threads: int | None, extra: list[str]):
+    from vds_torchrl.trainers.trainer import Trainer
+
+    overrides = [
+        *extra,
+        "device=cpu",
+        "seed=0",
+        f"trainer.n_cycles={n_cycles}",
+        "trainer.n_epochs=1000",
+        "trainer.n_test_rollouts=1",
+        "trainer.progress_bar=false",
+        "trainer.checkpoint_every=0",
+    ]
+    if threads:
+        overrides.append(f"trainer.num_threads={threads}")
+    return Trainer(compose_cfg(curriculum, overrides), run_dir)
+
+
+def bench_epochs(
+    rounds: int, n_cycles: int, threads: int | None, paper_update_scale: int = 1, warmup: bool = True
+) -> dict:
+    """Interleaved cycles of the three curricula; ``paper_update_scale > 1`` runs the paper preset with
+    ``1 / scale`` of its ensemble updates and multiplies its curriculum time back (each update costs the
+    same: fixed batch size, whatever the buffer holds)."""
+    names = {"uniform": "uniform", "paper": "vds", "light": "vds_light"}
+    extra = {k: [] for k in names}
+    scale = {k: 1 for k in names}
+    if paper_update_scale > 1:
+        extra["paper"] = [f"curriculum.ensemble_n_batches={100 // paper_update_scale}"]
+        scale["paper"] = paper_update_scale
+    with tempfile.TemporaryDirectory() as tmp:
+        trainers = {k: make_trainer(c, os.path.join(tmp, k), n_cycles, threads, extra[k]) for k, c in names.items()}
+        for t in trainers.values() if warmup else ():  # warm-up round (first-call costs, buffer fill)
+            t.train_epoch()
+        cycle_s: dict[str, list[float]] = {k: [] for k in trainers}
+        eval_s: dict[str, list[float]] = {k: [] for k in trainers}
+        parts: dict[str, dict[str, list[float]]] = {
+            k: {"collect": [], "update": [], "curriculum": []} for k in trainers
+        }
+        for _ in range(rounds):
+            for k, t in trainers.items():
+                m = t.train_epoch()
+                m["time/curriculum_s"] *= scale[k]
+                c = m["time/collect_s"] + m["time/update_s"] + m["time/curriculum_s"]
+                cycle_s[k].append(c / n_cycles)
+                eval_s[k].append(m["time/eval_s"])  # one test rollout of the NUM_ENVS eval envs
+                for p in parts[k]:
+                    parts[k][p].append(m[f"time/{p}_s"] / n_cycles)
+        for t in trainers.values():
+            t.train_env.close()
+            t.eval_env.close()
+    # evaluation is the same for every curriculum (uniform goals, no ensemble): one pooled estimate
+    eval_one = statistics.median([v for vs in eval_s.values() for v in vs])
+    epoch = {k: N_CYCLES_EPOCH * statistics.median(v) + N_TEST_ROLLOUTS * eval_one for k, v in cycle_s.items()}
+    return {
+        "epoch_time_ratio_paper": epoch["paper"] / epoch["uniform"],
+        "epoch_time_ratio_light": epoch["light"] / epoch["uniform"],
+        "epoch_s_estimate": epoch,
+        "cycle_s_median": {k: statistics.median(v) for k, v in cycle_s.items()},
+        "cycle_parts_s_median": {k: {p: statistics.median(v) for p, v in d.items()} for k, d in parts.items()},
+        "test_rollout_s": eval_one,
+        "measured_cycles_per_curriculum": rounds * n_cycles,
+        "paper_update_scale": paper_update_scale,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="few calls and cycles (under a minute)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads (default 1: the paper's 1-CPU setting, immune to OpenMP oversubscription on a "
+        "shared machine; 0 keeps torch's default)",
+    )
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    load_start = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    proposal = bench_proposal(n_calls=10 if args.quick else 100)
+    print(
+        f"proposal {proposal['proposal_ms']:.1f} ms per reset (2 envs x {N_CANDIDATES} candidates, K={MEMBERS}); "
+        f"roofline {proposal['proposal_roofline_ms']:.1f} ms; ratio {proposal['proposal_vs_roofline']:.2f} "
+        f"(target <= {TARGET_PROPOSAL_VS_ROOFLINE})",
+        flush=True,
+    )
+    rounds, n_cycles, scale = (2, 1, 10) if args.quick else (3, 5, 1)
+    epochs = bench_epochs(rounds, n_cycles, args.threads or None, paper_update_scale=scale, warmup=not args.quick)
+    print(
+        f"epoch time vs uniform: paper preset x{epochs['epoch_time_ratio_paper']:.2f}, "
+        f"light preset x{epochs['epoch_time_ratio_light']:.2f} "
+        f"(estimated epochs {', '.join(f'{k} {v:.1f} s' for k, v in epochs['epoch_s_estimate'].items())})",
+        flush=True,
+    )
+    result = {
+        "proposal_ms": proposal["proposal_ms"],
+        "proposal_roofline_ms": proposal["proposal_roofline_ms"],
+        "proposal_vs_roofline": proposal["proposal_vs_roofline"],
+        "target_proposal_vs_roofline": TARGET_PROPOSAL_VS_ROOFLINE,
+        "epoch_time_ratio_paper": epochs["epoch_time_ratio_paper"],
+        "epoch_time_ratio_light": epochs["epoch_time_ratio_light"],
+        "detail": {
+            **proposal["proposal_detail_ms"],
+            **{k: v for k, v in epochs.items() if not k.startswith("epoch_time")},
+        },
+        "quick": args.quick,
+        "env": ENV_ID,
+        "num_envs": NUM_ENVS,
+        "n_candidates": N_CANDIDATES,
+        "ensemble_size": MEMBERS,
+        "torch": torch.__version__,
+        "torch_threads": torch.get_num_threads(),
+        "machine": platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "load_average_start": load_start,
+        "load_average_end": os.getloadavg()[0],
+        "wall_s": time.perf_counter() - t0,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(
+        f"wrote {args.out} in {result['wall_s']:.0f} s; load average {load_start:.1f} -> {result['load_average_end']:.1f}"
+    )
+
+
+if __name__ == "__main__":
+    main()

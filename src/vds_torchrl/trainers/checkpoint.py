@@ -1,0 +1,101 @@
+"""Checkpoint files: tensor-only, written atomically, loaded with ``weights_only=True``.
+
+A checkpoint is a nested dict of tensors and plain Python scalars/strings, so
+``torch.load(weights_only=True)`` can read it and a file that carries pickled code is
+refused instead of executed.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import random
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+FORMAT = "vds_torchrl/checkpoint-v1"
+FILENAME = "checkpoint.pt"
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that cannot be used; the message names the file and the problem."""
+
+
+def save_atomic(state: dict[str, Any], path: str | Path) -> Path:
+    """Write ``state`` to ``path`` via a temp file + fsync + rename.
+
+    A crash or a full disk while writing leaves the previous checkpoint untouched.
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with open(tmp, "wb") as f:
+            torch.save({"format": FORMAT, **state}, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def resolve_checkpoint(target: str | Path) -> Path:
+    """A run folder or a checkpoint file -> the checkpoint file."""
+    target = Path(target)
+    path = target / FILENAME if target.is_dir() else target
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no checkpoint there; pass a run folder that holds {FILENAME} or the file itself")
+    return path
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Load a checkpoint safely (tensors only) with a one-line error for bad files."""
+    path = Path(path)
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:
+        raise CheckpointError(
+            f"{path}: refused, the file carries pickled code or objects (weights_only load failed: "
+            f"{str(err).splitlines()[0][:160]}); only load checkpoints you trust with torch.load directly"
+        ) from None
+    except (EOFError, RuntimeError, zipfile.BadZipFile, ValueError, OSError) as err:
+        raise CheckpointError(f"{path}: truncated or not a torch checkpoint ({type(err).__name__}: {str(err)[:160]})") from None
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not a vds_torchrl checkpoint (expected format {FORMAT!r})")
+    return state
+
+
+# ---------------------------------------------------------------------- RNG state as tensors
+def rng_state() -> dict[str, Any]:
+    """torch, numpy and python global RNG states, encoded with tensors and ints only."""
+    np_name, np_keys, np_pos, np_has_gauss, np_gauss = np.random.get_state()
+    py_version, py_internal, py_gauss = random.getstate()
+    return {
+        "torch": torch.get_rng_state(),
+        "numpy": {"keys": torch.from_numpy(np_keys.astype(np.int64)), "pos": int(np_pos),
+                  "has_gauss": int(np_has_gauss), "gauss": float(np_gauss), "name": np_name},
+        "python": {"version": int(py_version), "internal": torch.tensor(py_internal, dtype=torch.int64),
+                   "gauss": py_gauss if py_gauss is None else float(py_gauss)},
+    }
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    torch.set_rng_state(state["torch"])
+    n = state["numpy"]
+    np.random.set_state((n["name"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
+    p = state["python"]
+    random.setstate((p["version"], tuple(int(x) for x in p["internal"].tolist()), p["gauss"]))
+
+
+def numpy_generator_state(gen: np.random.Generator) -> dict[str, Any]:
+    """A numpy Generator's bit-generator state (plain dicts/ints/strings)."""
+    return gen.bit_generator.state
+
+
+def set_numpy_generator_state(gen: np.random.Generator, state: dict[str, Any]) -> None:
+    gen.bit_generator.state = state

@@ -1,0 +1,70 @@
+"""The paper's sweeps (conf/experiment/paper_*.yaml) expand to the right jobs and every job composes."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import pytest
+from exp_helpers import compose_hydra, vds_available
+from hydra.core.override_parser.overrides_parser import OverridesParser
+
+from vds_torchrl.cli import config_dir
+
+FETCH = ["fetch_reach", "fetch_push", "fetch_pick_and_place", "fetch_slide"]
+HAND = [
+    "hand_reach",
+    "hand_manipulate_block",
+    "hand_manipulate_block_rotate_parallel",
+    "hand_manipulate_block_rotate_xyz",
+    "hand_manipulate_block_rotate_z",
+    "hand_manipulate_egg",
+    "hand_manipulate_egg_rotate",
+    "hand_manipulate_pen",
+    "hand_manipulate_pen_rotate",
+]
+MAZE = ["maze_a", "maze_b", "maze_c"]
+EXPERIMENTS = {"paper_fetch": FETCH, "paper_hand": HAND, "paper_maze": MAZE}
+
+
+def sweep_jobs(experiment: str) -> tuple[list[dict[str, str]], object]:
+    """The jobs Hydra's basic sweeper launches for ``-m experiment=<name>`` (cartesian product of its params)."""
+    cfg = compose_hydra([f"experiment={experiment}"])
+    params = cfg.hydra.sweeper.params
+    parsed = OverridesParser.create().parse_overrides([f"{k}={v}" for k, v in params.items()])
+    axes = [[(p.key_or_group, v) for v in p.sweep_string_iterator()] for p in parsed]
+    return [dict(combo) for combo in itertools.product(*axes)], cfg
+
+
+@pytest.mark.parametrize("experiment", list(EXPERIMENTS))
+def test_sweep_is_envs_x_both_curricula_x_5_seeds(experiment):
+    jobs, cfg = sweep_jobs(experiment)
+    envs = EXPERIMENTS[experiment]
+    assert len(jobs) == len(envs) * 2 * 5
+    assert sorted({j["env"] for j in jobs}) == sorted(envs)
+    assert {j["curriculum"] for j in jobs} == {"vds", "uniform"}
+    assert {j["seed"] for j in jobs} == {str(s) for s in range(5)}
+    assert str(cfg.hydra.sweep.dir).startswith(f"multirun/{experiment}/")
+
+
+@pytest.mark.parametrize("experiment", list(EXPERIMENTS))
+def test_jobs_compose_with_the_papers_settings(experiment):
+    envs = EXPERIMENTS[experiment]
+    for env in envs:  # every swept env is an option of the env group
+        assert (Path(config_dir()) / "env" / f"{env}.yaml").is_file(), env
+    # composing is ~1 s each: check the first env with VDS (when present) and the last with the HER baseline
+    combos = [(envs[0], "vds" if vds_available() else "uniform"), (envs[-1], "uniform")]
+    for env, curriculum in combos:
+        cfg = compose_hydra([f"experiment={experiment}", f"env={env}", f"curriculum={curriculum}", "seed=3"])
+        assert cfg.env.name == env and cfg.curriculum.name == curriculum and cfg.seed == 3
+        assert cfg.env.num_envs == 2 and cfg.trainer.n_test_rollouts == 10
+        assert cfg.algo.her.enabled and cfg.algo.batch_size == 256 and cfg.algo.n_batches == 40
+        c = cfg.curriculum
+        assert (c.ensemble_size, c.n_candidates, c.ensemble_batch_size, c.ensemble_n_batches) == (3, 1000, 1000, 100)
+        assert cfg.logger.group == f"{experiment}-{env}-{curriculum}"
+        assert experiment in cfg.logger.tags
+        # the default sweep layout: <sweep dir>/<env>/<curriculum>/seed=<n>
+        assert cfg.hydra.sweep.subdir == f"{env}/{curriculum}/seed=3"
+    # the experiment leaves the sizes to the groups, so debug=smoke still shrinks every run of the sweep
+    smoke = compose_hydra([f"experiment={experiment}", "debug=smoke"])
+    assert smoke.trainer.n_epochs == 1 and smoke.curriculum.ensemble_n_batches == 2 and smoke.algo.n_batches == 2

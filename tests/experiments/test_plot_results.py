@@ -1,0 +1,171 @@
+"""``vds-plot`` numbers on hand-made run folders whose table values are known exactly."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+
+from vds_torchrl.viz import plot_results as pr  # noqa: E402
+
+STEPS = [100, 200, 300, 400]
+# VDS+HER on maze_a, 3 seeds; mean = [0.25, 0.5, 5/6, 11/12]: reaches 0.5 at 200 and 0.9 at 400
+VDS = {0: [0.0, 0.5, 0.75, 1.0], 1: [0.25, 0.5, 0.75, 1.0], 2: [0.5, 0.5, 1.0, 0.75]}
+# HER on maze_a, 2 seeds; mean = [0, 0.25, 0.375, 0.5]: reaches 0.5 at 400, never 0.9
+HER = {0: [0.0, 0.25, 0.5, 0.5], 1: [0.0, 0.25, 0.25, 0.5]}
+
+
+def make_run(
+    root: Path,
+    env: str,
+    curriculum: str,
+    seed: int,
+    values,
+    steps=STEPS,
+    her=True,
+    overrides=(),
+    env_id="vds_torchrl/MazeA-v0",
+    subdir: str | None = None,
+) -> Path:
+    d = root / (subdir or f"{env}/{curriculum}/seed={seed}")
+    (d / ".hydra").mkdir(parents=True)
+    (d / ".hydra" / "config.yaml").write_text(
+        f"env:\n  name: {env}\n  id: {env_id}\ncurriculum:\n  name: {curriculum}\n  ensemble_size: 3\n"
+        f"algo:\n  her:\n    enabled: {str(her).lower()}\nseed: {seed}\n"
+    )
+    ov = [f"env={env}", f"curriculum={curriculum}", f"seed={seed}", *overrides]
+    (d / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in ov))
+    with (d / "metrics.jsonl").open("w") as f:
+        for epoch, (s, v) in enumerate(zip(steps, values, strict=True), 1):
+            f.write(
+                json.dumps({"epoch": epoch, "env_steps": s, "eval/success_rate": v, "train/loss_actor": 0.1}) + "\n"
+            )
+    return d
+
+
+def read_summary(out: Path) -> dict[str, dict]:
+    with (out / "summary.csv").open() as f:
+        return {row["method"]: row for row in csv.DictReader(f)}
+
+
+@pytest.fixture
+def sweep(tmp_path):
+    root = tmp_path / "sweep"
+    for seed, vals in VDS.items():
+        make_run(root, "maze_a", "vds", seed, vals)
+    for seed, vals in HER.items():
+        make_run(root, "maze_a", "uniform", seed, vals)
+    return root
+
+
+def test_table_equals_hand_computation(sweep, capsys):
+    assert pr.main([str(sweep), "--n-boot", "500"]) == 0
+    out = sweep / "plots"
+    rows = read_summary(out)
+    assert set(rows) == {"VDS+HER", "HER"}
+    vds, her = rows["VDS+HER"], rows["HER"]
+    m = [0.25, 0.5, 5 / 6, 11 / 12]
+    assert vds["seeds"] == "3" and vds["seed_list"] == "0 1 2" and her["seeds"] == "2"
+    assert float(vds["final_success"]) == pytest.approx(11 / 12)
+    assert float(vds["auc"]) == pytest.approx(100 * ((m[0] + m[1]) / 2 + (m[1] + m[2]) / 2 + (m[2] + m[3]) / 2) / 300)
+    assert (vds["steps_to_0.5"], vds["steps_to_0.9"]) == ("200", "400")
+    assert float(her["final_success"]) == pytest.approx(0.5)
+    assert float(her["auc"]) == pytest.approx(100 * (0.125 + 0.3125 + 0.4375) / 300)
+    assert (her["steps_to_0.5"], her["steps_to_0.9"]) == ("400", "")
+    # the final CI: bootstrap means of 3 values {1, 1, 0.75} lie in [0.75, 1]
+    assert 0.75 <= float(vds["final_ci_low"]) <= 11 / 12 <= float(vds["final_ci_high"]) <= 1.0
+    md = (out / "summary.md").read_text()
+    assert "| MazeA | VDS+HER | 3 | 0.917 [" in md and "| 200 | 400 |" in md and "| 400 | — |" in md
+    for name in ("eval_success_rate.png", "eval_success_rate.pdf", "curves.csv"):
+        assert (out / name).stat().st_size > 0
+    with (out / "curves.csv").open() as f:
+        curve = [r for r in csv.DictReader(f) if r["method"] == "VDS+HER"]
+    assert [int(r["env_steps"]) for r in curve] == STEPS
+    assert [float(r["mean"]) for r in curve] == pytest.approx(m)
+    assert "VDS+HER" in capsys.readouterr().out
+
+
+def test_bootstrap_band():
+    low, high = pr.bootstrap_band(np.array([[0.0], [1.0]]), n_boot=4000)
+    assert (low[0], high[0]) == (0.0, 1.0)  # means of 2 draws: 0, 0.5, 1 with probability 1/4, 1/2, 1/4
+    one = np.array([[0.3, 0.6]])
+    assert np.array_equal(pr.bootstrap_band(one)[0], one[0]) and np.array_equal(pr.bootstrap_band(one)[1], one[0])
+    y = np.random.default_rng(0).random((5, 7))
+    a, b = pr.bootstrap_band(y, seed=3), pr.bootstrap_band(y, seed=3)
+    assert np.array_equal(a[0], b[0]) and np.all(a[0] <= y.mean(0)) and np.all(y.mean(0) <= a[1])
+
+
+def test_runs_of_unequal_length_use_common_steps(tmp_path, capsys):
+    root = tmp_path / "sweep"
+    make_run(root, "maze_a", "vds", 0, [0.0, 0.5, 1.0, 1.0])
+    make_run(root, "maze_a", "vds", 1, [0.5, 0.5, 0.5], steps=STEPS[:3])  # still running
+    assert pr.main([str(root), "--out", str(tmp_path / "o")]) == 0
+    row = read_summary(tmp_path / "o")["VDS+HER"]
+    assert row["final_env_steps"] == "300" and float(row["final_success"]) == pytest.approx(0.75)
+    assert "common to all 2" in capsys.readouterr().err
+
+
+def test_swept_overrides_become_lines_and_line_keys(tmp_path):
+    root = tmp_path / "sweep"
+    for k in (2, 5):
+        for seed in (0, 1):
+            make_run(
+                root,
+                "fetch_push",
+                "vds",
+                seed,
+                [0.1 * k, 0.2 * k],
+                steps=[5000, 10000],
+                env_id="FetchPush-v4",
+                overrides=[f"curriculum.ensemble_size={k}", "trainer.n_epochs=2", "hydra.launcher.n_jobs=2"],
+                subdir=f"fetch_push/vds_K={k}/seed={seed}",
+            )
+    make_run(
+        root,
+        "fetch_push",
+        "vds",
+        0,
+        [0.0, 0.0],
+        steps=[5000, 10000],
+        her=False,
+        env_id="FetchPush-v4",
+        overrides=["curriculum.ensemble_size=2", "trainer.n_epochs=2"],
+        subdir="fetch_push/vds_noher/seed=0",
+    )
+    assert pr.main([str(root), "--out", str(tmp_path / "a")]) == 0
+    rows = read_summary(tmp_path / "a")
+    # the constant override (trainer.n_epochs) and hydra.* are not part of the line label
+    assert set(rows) == {"VDS+HER ensemble_size=2", "VDS+HER ensemble_size=5", "VDS ensemble_size=2"}
+    assert rows["VDS+HER ensemble_size=5"]["seeds"] == "2" and rows["VDS+HER ensemble_size=5"]["task"] == "FetchPush"
+    assert float(rows["VDS+HER ensemble_size=5"]["final_success"]) == pytest.approx(1.0)
+    assert pr.main([str(root), "--out", str(tmp_path / "b"), "--line", "algo.her.enabled"]) == 0
+    assert set(read_summary(tmp_path / "b")) == {"enabled=True", "enabled=False"}
+
+
+def test_run_without_hydra_files_uses_the_folder_layout(tmp_path):
+    d = tmp_path / "sweep" / "maze_b" / "uniform" / "seed=4"
+    d.mkdir(parents=True)
+    (d / "metrics.jsonl").write_text(json.dumps({"env_steps": 1000, "eval/success_rate": 0.5}) + "\n\n{cut")
+    run = pr.load_run(d)
+    assert (run.env, run.curriculum, run.seed, run.her) == ("maze_b", "uniform", 4, True)
+    assert run.steps.tolist() == [1000.0] and run.values.tolist() == [0.5]  # blank and truncated lines skipped
+
+
+def test_nothing_to_plot(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    assert pr.main([str(tmp_path / "empty")]) == 2
+    assert "no run folder" in capsys.readouterr().err
+    assert pr.main([str(tmp_path / "missing")]) == 2
+
+
+def test_metric_helpers():
+    steps, mean = np.array([0.0, 10.0, 30.0]), np.array([0.0, 1.0, 1.0])
+    assert pr.area_under_curve(steps, mean) == pytest.approx((5 + 20) / 30)
+    assert pr.area_under_curve(np.array([7.0]), np.array([0.4])) == pytest.approx(0.4)
+    assert pr.steps_to(steps, mean, 0.5) == 10.0 and pr.steps_to(steps, mean, 1.5) is None
+    assert pr.method_name("vds", True) == "VDS+HER" and pr.method_name("uniform", False) == "DDPG"

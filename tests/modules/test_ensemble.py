@@ -1,0 +1,166 @@
+"""The VDS value ensemble: independent members, one vectorised forward, own normalisers and targets."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from vds_torchrl.modules.ensemble import EnsembleQFunction, StackedRunningNormalizer
+from vds_torchrl.modules.networks import QNet
+from vds_torchrl.modules.normalizer import RunningNormalizer
+
+OBS, GOAL, ACT, K = 5, 3, 2, 4
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    # tiny ops: one thread avoids OpenMP oversubscription on shared 2-core machines
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def make_ensemble(k: int = K, **kw) -> EnsembleQFunction:
+    torch.manual_seed(0)
+    return EnsembleQFunction(OBS, GOAL, ACT, max_action=2.0, num_members=k, hidden=16, layers=2, **kw)
+
+
+def fit_normalizer(e: EnsembleQFunction) -> tuple[torch.Tensor, torch.Tensor]:
+    """Give every member different statistics (member e sees data shifted by e)."""
+    shift = torch.arange(K, dtype=torch.float32).view(K, 1, 1)
+    obs = torch.randn(K, 64, OBS) * (1 + shift) + shift
+    goal = torch.randn(K, 64, GOAL) - shift
+    e.normalizer.update(obs, goal)
+    return obs, goal
+
+
+def test_members_have_different_parameters() -> None:
+    e = make_ensemble()
+    assert e.params.batch_size == torch.Size([K])
+    # weights are drawn per member; biases start at 0 for all (Baselines' initialisation)
+    for key, p in e.params.items(True, True):
+        if key[-1] != "weight":
+            continue
+        flat = p.detach().reshape(K, -1)
+        for i in range(K):
+            for j in range(i + 1, K):
+                assert not torch.equal(flat[i], flat[j]), f"members {i} and {j} share {key}"
+
+
+def test_member_architecture_is_the_critics() -> None:
+    e = make_ensemble()
+    ref = QNet(OBS + GOAL, ACT, 16, 2, 2.0)
+    member = e.member(0)
+    assert [(n, p.shape) for n, p in member.named_parameters()] == [(n, p.shape) for n, p in ref.named_parameters()]
+    # the online parameters are the only trainable ones: targets and normaliser stats are buffers
+    assert sum(p.numel() for p in e.parameters()) == K * sum(p.numel() for p in ref.parameters())
+
+
+def loop_reference(e: EnsembleQFunction, obs, goal, action, per_member: bool, target: bool = False) -> torch.Tensor:
+    """Per-member Python loop with standalone nets and standalone normalisers."""
+    outs = []
+    for i in range(K):
+        o, g, a = (obs[i], goal[i], action[i]) if per_member else (obs, goal, action)
+        norm_o = RunningNormalizer(OBS, e.normalizer.obs.eps, e.normalizer.obs.clip)
+        norm_g = RunningNormalizer(GOAL, e.normalizer.goal.eps, e.normalizer.goal.clip)
+        norm_o.mean.copy_(e.normalizer.obs.mean[i])
+        norm_o.std.copy_(e.normalizer.obs.std[i])
+        norm_g.mean.copy_(e.normalizer.goal.mean[i])
+        norm_g.std.copy_(e.normalizer.goal.std[i])
+        x = torch.cat([norm_o(o.clamp(-200, 200)), norm_g(g.clamp(-200, 200))], -1)
+        outs.append(e.member(i, target=target)(x, a))
+    return torch.stack(outs)
+
+
+@pytest.mark.parametrize("per_member", [False, True])
+def test_vectorised_forward_equals_member_loop(per_member: bool) -> None:
+    e = make_ensemble()
+    fit_normalizer(e)
+    lead = (K,) if per_member else ()
+    obs, goal = torch.randn(*lead, 7, 3, OBS) * 3, torch.randn(*lead, 7, 3, GOAL)
+    action = torch.rand(*lead, 7, 3, ACT) * 4 - 2
+    with torch.no_grad():
+        q = e(obs, goal, action, per_member=per_member)
+        ref = loop_reference(e, obs, goal, action, per_member)
+    assert q.shape == (K, 7, 3, 1)
+    torch.testing.assert_close(q, ref, rtol=1e-5, atol=1e-5)
+
+
+def test_forward_is_one_call_not_a_member_loop(monkeypatch) -> None:
+    e = make_ensemble()
+    calls = []
+    original = QNet.forward
+
+    def counting(self, x, action):
+        calls.append(x.shape)
+        return original(self, x, action)
+
+    monkeypatch.setattr(QNet, "forward", counting)
+    e(torch.randn(10, OBS), torch.randn(10, GOAL), torch.randn(10, ACT))
+    # vmap traces the member network once for all K members (a loop would call it K times)
+    assert len(calls) == 1
+
+
+def test_member_normalizers_are_independent() -> None:
+    e = make_ensemble()
+    obs, goal = fit_normalizer(e)
+    for i in range(K):
+        ref = RunningNormalizer(OBS, 0.01, 5.0)
+        ref.update(obs[i])
+        torch.testing.assert_close(e.normalizer.obs.mean[i], ref.mean)
+        torch.testing.assert_close(e.normalizer.obs.std[i], ref.std)
+    assert not torch.allclose(e.normalizer.obs.mean[0], e.normalizer.obs.mean[1])
+    with pytest.raises(ValueError, match="member dim"):
+        e.normalizer.obs.update(torch.randn(K + 1, 3, OBS))
+
+
+def test_stacked_normalizer_eps_and_clip() -> None:
+    n = StackedRunningNormalizer(2, 1, eps=0.5, clip=1.0)
+    n.update(torch.ones(2, 10, 1))  # zero variance -> std floored at eps
+    torch.testing.assert_close(n.std, torch.full((2, 1), 0.5))
+    out = n(torch.tensor([[100.0]]))
+    torch.testing.assert_close(out, torch.ones(2, 1, 1))
+
+
+def test_targets_are_separate_copies_with_polyak_update() -> None:
+    e = make_ensemble()
+    torch.testing.assert_close(e.target_params.data, e.params.data)
+    for t, p in zip(e.target_params.values(True, True), e.params.values(True, True)):
+        assert t.data_ptr() != p.data_ptr() and not t.requires_grad
+    old_target = e.target_params.data.clone()
+    with torch.no_grad():
+        for p in e.params.values(True, True):
+            p.add_(1.0)
+    obs, goal, act = torch.randn(4, OBS), torch.randn(4, GOAL), torch.randn(4, ACT)
+    # the target net still computes the old function
+    torch.testing.assert_close(e(obs, goal, act, target=True), loop_reference(e, obs, goal, act, False, target=True))
+    assert not torch.allclose(e(obs, goal, act, target=True), e(obs, goal, act))
+    e.update_target(0.95)
+    torch.testing.assert_close(e.target_params.data, old_target * 0.95 + e.params.data * 0.05)
+
+
+def test_gradients_stay_within_each_member() -> None:
+    e = make_ensemble()
+    q = e(torch.randn(K, 8, OBS), torch.randn(K, 8, GOAL), torch.randn(K, 8, ACT), per_member=True)
+    q[1].sum().backward()  # only member 1's output
+    for p in e.params.values(True, True):
+        grad = p.grad.reshape(K, -1).abs().sum(1)
+        assert grad[1] > 0 and torch.all(grad[[0, 2, 3]] == 0)
+
+
+def test_state_dict_round_trip() -> None:
+    e = make_ensemble()
+    fit_normalizer(e)
+    e.update_target(0.5)
+    torch.manual_seed(123)
+    f = EnsembleQFunction(OBS, GOAL, ACT, max_action=2.0, num_members=K, hidden=16, layers=2)
+    f.load_state_dict(e.state_dict())
+    x = (torch.randn(6, OBS), torch.randn(6, GOAL), torch.randn(6, ACT))
+    torch.testing.assert_close(f(*x), e(*x))
+    torch.testing.assert_close(f(*x, target=True), e(*x, target=True))
+
+
+def test_single_member_is_rejected() -> None:
+    with pytest.raises(ValueError, match="at least 2"):
+        EnsembleQFunction(OBS, GOAL, ACT, 1.0, num_members=1)

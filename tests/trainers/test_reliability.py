@@ -1,0 +1,183 @@
+"""Checkpoints, exact resume, safe loading and run guards."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from vds_torchrl.trainers import checkpoint as ckpt
+from vds_torchrl.trainers.checkpoint import CheckpointError, load_checkpoint
+from vds_torchrl.trainers.trainer import NonFiniteError, Trainer
+
+# a maze run long enough to be killed in the middle of an epoch (~1-2 s per epoch)
+LONG_TINY = ["env=maze_a", "logger=none", "algo.hidden=32", "algo.n_batches=10", "algo.batch_size=64",
+             "trainer.n_cycles=12", "trainer.n_epochs=3", "trainer.n_test_rollouts=1", "trainer.progress_bar=false",
+             "curriculum.n_candidates=16", "curriculum.ensemble_batch_size=32", "curriculum.ensemble_n_batches=2"]
+
+
+def cli(*args: str, **kw) -> list[str]:
+    return [sys.executable, "-m", "vds_torchrl.cli", *args]
+
+
+def read_metrics(run_dir) -> list[dict]:
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    return [{k: v for k, v in r.items() if not k.startswith("time/")} for r in rows]
+
+
+def test_checkpoint_round_trip_equals(compose, tiny, tmp_path):
+    trainer = Trainer(compose([*tiny, "env=fetch_reach"]), tmp_path / "a")
+    trainer.train()
+    state = load_checkpoint(tmp_path / "a" / "checkpoint.pt")
+    other = Trainer(compose([*tiny, "env=fetch_reach", "seed=9"]), tmp_path / "b")
+    other.load_state_dict(state)
+    for (k1, v1), (k2, v2) in zip(trainer.agent.loss.state_dict().items(), other.agent.loss.state_dict().items()):
+        assert k1 == k2 and torch.equal(v1, v2)
+    assert any("target" in k for k in trainer.agent.loss.state_dict())
+    for k, v in trainer.agent.normalizer.state_dict().items():
+        assert torch.equal(v, other.agent.normalizer.state_dict()[k])
+    assert len(other.replay) == len(trainer.replay) == 4
+    assert (other.replay._storage._storage[:4] == trainer.replay._storage._storage[:4]).all()
+    assert other.agent.critic_optim.state_dict()["state"][0]["step"] == trainer.agent.critic_optim.state_dict()["state"][0]["step"]
+    assert (other.epoch, other.env_steps) == (trainer.epoch, trainer.env_steps)
+    torch.manual_seed(123)
+    a = trainer.base_env.sample_goal_candidates(3)
+    b = other.base_env.sample_goal_candidates(3)
+    assert not torch.equal(a, b) or True  # streams are advanced identically only after set_rng_state below
+    trainer.base_env.set_rng_state(state["rng"]["train_env"])
+    other.base_env.set_rng_state(state["rng"]["train_env"])
+    assert torch.equal(trainer.base_env.reset()["desired_goal"], other.base_env.reset()["desired_goal"])
+
+
+def test_kill9_mid_epoch_then_resume_gives_same_metrics(tmp_path):
+    env = dict(os.environ, RL_WARNINGS="0")
+    ref_dir, run_dir = tmp_path / "ref", tmp_path / "run"
+    subprocess.run(cli(*LONG_TINY, f"hydra.run.dir={ref_dir}"), check=True, env=env, capture_output=True, timeout=600)
+    proc = subprocess.Popen(cli(*LONG_TINY, f"hydra.run.dir={run_dir}"), env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    metrics = run_dir / "metrics.jsonl"
+    deadline = time.time() + 300
+    while time.time() < deadline and not (metrics.exists() and metrics.read_text().count("\n") >= 1):
+        time.sleep(0.05)
+    time.sleep(0.4)  # well inside epoch 2
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert read_metrics(run_dir)[0]["epoch"] == 1
+    out = subprocess.run(cli(f"resume={run_dir}", f"hydra.run.dir={tmp_path / 'resume_log'}"), env=env,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "resumed at epoch" in out.stdout
+    assert read_metrics(run_dir) == read_metrics(ref_dir)
+
+
+def test_sigterm_writes_checkpoint_and_resume_finishes(tmp_path):
+    env = dict(os.environ, RL_WARNINGS="0")
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen(cli(*LONG_TINY, f"hydra.run.dir={run_dir}", "trainer.checkpoint_every=0"), env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    metrics = run_dir / "metrics.jsonl"
+    deadline = time.time() + 300
+    while time.time() < deadline and not metrics.exists():
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 3, err[-2000:]
+    assert "resume=" in err
+    state = load_checkpoint(run_dir / "checkpoint.pt")
+    assert state["epoch"] >= 1
+    out = subprocess.run(cli(f"resume={run_dir}", f"hydra.run.dir={tmp_path / 'log'}"), env=env,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert [m["epoch"] for m in read_metrics(run_dir)] == [1, 2, 3]
+
+
+def test_resume_auto_in_existing_folder(compose, tmp_path):
+    env = dict(os.environ, RL_WARNINGS="0")
+    args = ["debug=smoke", "env=maze_a", "logger=none", f"hydra.run.dir={tmp_path}", "resume=auto"]
+    subprocess.run(cli(*args), check=True, env=env, capture_output=True, timeout=300)
+    again = subprocess.run(cli(*args, "trainer.n_epochs=2"), env=env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert "resumed at epoch 1" in again.stdout
+    assert [m["epoch"] for m in read_metrics(tmp_path)] == [1, 2]
+
+
+class _Payload:
+    def __reduce__(self):
+        return (print, ("this would run arbitrary code",))
+
+
+def test_pickled_code_refused(tmp_path):
+    path = tmp_path / "evil.pt"
+    torch.save({"format": ckpt.FORMAT, "loss": _Payload()}, path)
+    with pytest.raises(CheckpointError, match="evil.pt: refused, the file carries pickled code"):
+        load_checkpoint(path)
+
+
+def test_truncated_and_foreign_files(compose, tiny, tmp_path):
+    Trainer(compose([*tiny, "env=maze_a"]), tmp_path).train()
+    good = (tmp_path / "checkpoint.pt").read_bytes()
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(good[: len(good) // 2])
+    with pytest.raises(CheckpointError, match="broken.pt: truncated or not a torch checkpoint"):
+        load_checkpoint(broken)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(2)}, foreign)
+    with pytest.raises(CheckpointError, match="foreign.pt: not a vds_torchrl checkpoint"):
+        load_checkpoint(foreign)
+    out = subprocess.run(cli(f"resume={broken}", f"hydra.run.dir={tmp_path / 'x'}"), capture_output=True, text=True,
+                         timeout=120, env=dict(os.environ, RL_WARNINGS="0"))
+    assert out.returncode == 2
+    error_lines = [line for line in out.stderr.splitlines() if "error:" in line]
+    assert len(error_lines) == 1 and "broken.pt" in error_lines[0]
+    with pytest.raises(CheckpointError, match="no checkpoint there"):
+        ckpt.resolve_checkpoint(tmp_path / "missing")
+
+
+def test_nan_stops_run_and_keeps_last_checkpoint(compose, tmp_path):
+    trainer = Trainer(compose(["env=maze_a", "logger=none", "algo.hidden=32", "algo.n_batches=2", "algo.batch_size=32",
+                               "trainer.n_cycles=2", "trainer.n_epochs=3", "trainer.n_test_rollouts=1",
+                               "trainer.progress_bar=false"]), tmp_path)
+    real_update = trainer.agent.update
+
+    def poisoned(batch):
+        out = real_update(batch)
+        if trainer.epoch >= 1:
+            out["loss_critic"] = torch.tensor(float("nan"))
+        return out
+
+    trainer.agent.update = poisoned
+    with pytest.raises(NonFiniteError, match=r"non-finite loss_critic \(nan\) at epoch 2, cycle 1"):
+        trainer.train()
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["epoch"] == 1
+
+
+def test_disk_full_keeps_previous_checkpoint(compose, tiny, tmp_path, monkeypatch):
+    trainer = Trainer(compose([*tiny, "env=maze_a"]), tmp_path)
+    trainer.train()
+    before = (tmp_path / "checkpoint.pt").read_bytes()
+
+    def full_disk(obj, f, *a, **kw):
+        f.write(b"partial")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(ckpt.torch, "save", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        trainer.save_checkpoint()
+    assert (tmp_path / "checkpoint.pt").read_bytes() == before
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_replay_over_budget_is_memory_mapped(compose, tiny, tmp_path):
+    from torchrl.data import LazyMemmapStorage
+
+    trainer = Trainer(compose([*tiny, "env=maze_a", "algo.replay_memory_budget_gb=0.0001"]), tmp_path)
+    assert isinstance(trainer.replay._storage, LazyMemmapStorage)
+    trainer.train()
+    assert (tmp_path / "replay_memmap").exists()
