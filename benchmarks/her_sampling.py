@@ -15,7 +15,7 @@ goal 3, action 4), the same numbers in both buffers:
   vectorised reward.
 
 Both are timed alternately in blocks after a warm-up; the figure is the median of the
-per-call times. torchrl's episode-boundary cache is built on the first sample after a
+per-call times (also reported for a batch of 3000, the VDS ensemble's). torchrl's episode-boundary cache is built on the first sample after a
 write; its rebuild cost is reported apart (``torchrl_cache_rebuild_ms``: in training it
 is paid once per cycle, i.e. once per 40 samples).
 
@@ -32,6 +32,7 @@ import os
 import platform
 import statistics
 import time
+import warnings
 from pathlib import Path
 
 import torch
@@ -40,6 +41,7 @@ from tensordict import TensorDict
 N_EPISODES, T = 20_000, 50
 OBS, GOAL, ACT = 25, 3, 4
 BATCH = 256
+BIG_BATCH = 3000
 HER_RATIO = 0.8
 DISTANCE_THRESHOLD = 0.05  # Fetch
 RESULTS = Path(__file__).resolve().parent / "results" / "her_sampling.json"
@@ -118,6 +120,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
     os.environ.setdefault("RL_WARNINGS", "0")
+    warnings.filterwarnings("ignore", message="Got conflicting batch_sizes")  # sample(3000) on a batch_size=256 buffer
     if args.threads:
         torch.set_num_threads(args.threads)
     from vds_torchrl.envs.families import DistanceThresholdFamily
@@ -149,6 +152,13 @@ def main() -> None:
         for fn, acc in pair if b % 2 == 0 else pair[::-1]:
             acc += time_calls(fn, per_block)
 
+    # the VDS ensemble's batch: 3 members x 1000 transitions per update
+    n_big = 50 if args.quick else 200
+    big_ours, big_theirs = [], []
+    for fn, acc in ((lambda: ours.sample(BIG_BATCH), big_ours), (lambda: theirs.sample(BIG_BATCH), big_theirs)):
+        time_calls(fn, 10)
+        acc += time_calls(fn, n_big)
+
     a, b = ours.sample(), theirs.sample()
     assert a.batch_size == b.batch_size == torch.Size([BATCH])
     relabelled = torch.stack([ours.sample().get("her_relabelled").float().mean() for _ in range(50)]).mean().item()
@@ -165,6 +175,8 @@ def main() -> None:
         "calls_each": len(t_ours),
         "ours_p10_p90_ms": [1e3 * statistics.quantiles(t_ours, n=10)[i] for i in (0, 8)],
         "torchrl_p10_p90_ms": [1e3 * statistics.quantiles(t_theirs, n=10)[i] for i in (0, 8)],
+        "ours_ms_batch3000": 1e3 * statistics.median(big_ours),
+        "torchrl_ms_batch3000": 1e3 * statistics.median(big_theirs),
         "torchrl_first_sample_ms": 1e3 * first_torchrl,
         "torchrl_cache_rebuild_ms": 1e3 * statistics.median(rebuild),
         "ours_relabelled_fraction": relabelled,
@@ -182,6 +194,7 @@ def main() -> None:
     print(f"  ours     {ours_ms:.3f} ms   (p10-p90 {result['ours_p10_p90_ms'][0]:.3f}-{result['ours_p10_p90_ms'][1]:.3f})")
     print(f"  torchrl  {torchrl_ms:.3f} ms   (p10-p90 {result['torchrl_p10_p90_ms'][0]:.3f}-{result['torchrl_p10_p90_ms'][1]:.3f})"
           f"  + {result['torchrl_cache_rebuild_ms']:.2f} ms cache rebuild after each write")
+    print(f"  batch {BIG_BATCH}: ours {result['ours_ms_batch3000']:.2f} ms, torchrl {result['torchrl_ms_batch3000']:.2f} ms")
     verdict = "no slower" if ours_ms <= torchrl_ms else "SLOWER"
     print(f"  ours/torchrl {result['ratio']:.2f} ({verdict}; target <= 1.0)")
     print(f"  storage {result['storage_mb']['ours']:.0f} MB (ours) vs {result['storage_mb']['torchrl']:.0f} MB (torchrl);"

@@ -338,7 +338,7 @@ def main() -> None:
     t_start = time.perf_counter()
 
     run_dir = tempfile.mkdtemp(prefix="vds_throughput_")
-    trainer = make_trainer(run_dir, n_cycles=3, device=args.device, threads=args.threads)
+    trainer = make_trainer(run_dir, n_cycles=2 if args.quick else 3, device=args.device, threads=args.threads)
     trainer.train_epoch()  # warm-up: fills the buffer past one batch, first updates
     timers = instrument(trainer)
     trainer_round(trainer, timers, 1)  # warm the wrappers
@@ -399,13 +399,15 @@ def main() -> None:
         b["raw_env_step_ms"] = med[f"{p}t_env_ms"]
         b["roofline_cycle_ms"] = STEPS_PER_CYCLE * med[f"{p}t_env_ms"] + UPDATES_PER_CYCLE * med[f"{p}t_update_ms"]
         b["excess_over_roofline_ms"] = {
-            "collect: policy, exploration, env.rollout plumbing": b["collect_policy_and_plumbing_ms"],
-            "collect: simulator, ours minus 100 x raw step": med[f"{p}collect_env_sim_ms"] - STEPS_PER_CYCLE * med[f"{p}t_env_ms"],
-            "store: extend + normaliser update": med[f"{p}store_ms"],
-            "sample: 40 HER batches": med[f"{p}sample_ms"],
-            "update: 40 x (ours - pure torch)": med[f"{p}update_ms"] - UPDATES_PER_CYCLE * med[f"{p}t_update_ms"],
-            "target update + curriculum": med[f"{p}target_and_curriculum_ms"],
-            "other: loop, success .item()": med[f"{p}other_ms"],
+            # policy, exploration and env.rollout plumbing around the simulator
+            "collect_policy_plumbing": b["collect_policy_and_plumbing_ms"],
+            # simulator time inside our env minus 100 x the raw step
+            "collect_simulator": med[f"{p}collect_env_sim_ms"] - STEPS_PER_CYCLE * med[f"{p}t_env_ms"],
+            "store": med[f"{p}store_ms"],  # extend + normaliser update on HER samples
+            "sample": med[f"{p}sample_ms"],  # 40 HER batches
+            "update": med[f"{p}update_ms"] - UPDATES_PER_CYCLE * med[f"{p}t_update_ms"],  # 40 x (ours - pure torch)
+            "target_and_curriculum": med[f"{p}target_and_curriculum_ms"],
+            "other": med[f"{p}other_ms"],  # loop, success .item()
         }
         out["breakdown"] = b
         return out
@@ -442,7 +444,7 @@ def main() -> None:
         "load_average_end": load_average(),
     })
     if not args.no_profile:
-        result["profile_top"] = profile_cycles(trainer, cycles)
+        result["profile_top"] = profile_cycles(trainer, 1 if args.quick else cycles)
     result["wall_s"] = time.perf_counter() - t_start
 
     for name, s in (("wall clock", wall), ("process CPU time", cpu)):
@@ -461,7 +463,7 @@ def main() -> None:
         print(f"  collect = simulator {b['collect_env_sim_ms']:.1f} ms + policy/plumbing {b['collect_policy_and_plumbing_ms']:.1f} ms;"
               f" update each: ours {b['ours_update_ms_each']:.2f} ms vs pure torch {b['pure_update_ms_each']:.2f} ms;"
               f" sample each {b['ours_sample_ms_each']:.2f} ms")
-        print("  excess over roofline: " + ", ".join(f"{k.split(':')[0]} {v:+.0f}" for k, v in b["excess_over_roofline_ms"].items()))
+        print("  ms over the roofline: " + ", ".join(f"{k} {v:+.0f}" for k, v in b["excess_over_roofline_ms"].items()))
     print(f"\nBaselines epoch incl. 10 eval rollouts per env (wall): {epoch_rate:.1f} env-steps/s")
     if "profile_top" in result:
         print("top functions by own time (cProfile, inflated by the profiler):")

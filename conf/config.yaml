@@ -14,9 +14,9 @@ device: auto
 
 hydra:
   run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${env.name}_${curriculum.name}_seed${seed}
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${env.name}_${hydra:runtime.choices.curriculum}_seed${seed}
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${env.name}/${curriculum.name}/seed=${seed}
+    subdir: ${env.name}/${hydra:runtime.choices.curriculum}/seed=${seed}
   job:
     chdir: false

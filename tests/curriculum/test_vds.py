@@ -388,3 +388,15 @@ def test_uniform_reproduces_the_foundation_run(compose, tmp_path) -> None:
     # and VDS runs are just as reproducible (its proposals draw from the seeded RNGs)
     vds = [_no_time(_trainer(compose, tmp_path / f"v{i}", ["curriculum=vds", "seed=3"]).train()) for i in range(2)]
     assert vds[0] == vds[1]
+
+
+def test_vds_run_resumes_exactly_mid_epoch(compose, tmp_path) -> None:
+    overrides = ["curriculum=vds", "seed=5", "trainer.n_epochs=2"]
+    reference = _no_time(_trainer(compose, tmp_path / "ref", overrides).train())
+    first = _trainer(compose, tmp_path / "run", overrides)
+    first.run_cycle(first.progress)  # stop after one cycle of epoch 1 ...
+    (tmp_path / "run").mkdir(exist_ok=True)
+    first.save_checkpoint()
+    resumed = _trainer(compose, tmp_path / "run", overrides)
+    resumed.resume_from(tmp_path / "run")  # ... and continue in a fresh process state
+    assert _no_time(resumed.train()) == reference

@@ -70,7 +70,7 @@ def test_unclipped_target_when_disabled():
 
 def test_target_uses_target_networks_and_gamma():
     loss = make_loss()
-    data = batch(reward=-1.0)
+    data = batch(reward=-10.0)  # keeps the target well inside the clip range [-50, 0]
     # shift the target critic's output bias: the TD target must move by gamma times the shift
     before = loss(data.clone())["target_value"]
     bias = [p for name, p in loss.target_value_network_params.items(True, True) if name[-1] == "bias"][-1]

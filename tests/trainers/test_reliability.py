@@ -47,13 +47,9 @@ def test_checkpoint_round_trip_equals(compose, tiny, tmp_path):
     assert (other.replay._storage._storage[:4] == trainer.replay._storage._storage[:4]).all()
     assert other.agent.critic_optim.state_dict()["state"][0]["step"] == trainer.agent.critic_optim.state_dict()["state"][0]["step"]
     assert (other.epoch, other.env_steps) == (trainer.epoch, trainer.env_steps)
-    torch.manual_seed(123)
-    a = trainer.base_env.sample_goal_candidates(3)
-    b = other.base_env.sample_goal_candidates(3)
-    assert not torch.equal(a, b) or True  # streams are advanced identically only after set_rng_state below
-    trainer.base_env.set_rng_state(state["rng"]["train_env"])
-    other.base_env.set_rng_state(state["rng"]["train_env"])
+    # the loaded env streams continue where the saved ones stopped: same next goals
     assert torch.equal(trainer.base_env.reset()["desired_goal"], other.base_env.reset()["desired_goal"])
+    assert torch.equal(trainer.base_env.sample_goal_candidates(3), other.base_env.sample_goal_candidates(3))
 
 
 def test_kill9_mid_epoch_then_resume_gives_same_metrics(tmp_path):

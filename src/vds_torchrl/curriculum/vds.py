@@ -230,6 +230,20 @@ class VDSGoalTransform(Transform):
         self._stats, self._proposal_ms = [], []
         return {"disagreement_mean": mean[0], "disagreement_std": mean[1], "goal_entropy": mean[2], "proposal_ms": ms}
 
+    def pending_state(self) -> dict:
+        """The not yet reported proposal statistics and the recent goals (for exact mid-epoch resume)."""
+        return {
+            "stats": torch.stack(self._stats) if self._stats else None,
+            "proposal_ms": list(self._proposal_ms),
+            "recent_goals": self.recent_goals,
+        }
+
+    def load_pending_state(self, state: dict) -> None:
+        stats = state.get("stats")
+        self._stats = [] if stats is None else list(stats.unbind(0))
+        self._proposal_ms = [float(v) for v in state.get("proposal_ms", [])]
+        self.recent_goals = state.get("recent_goals")
+
 
 class VDSCurriculum(Curriculum):
     """VDS goal curriculum: a value ensemble trained beside the agent, proposing goals at reset.
@@ -317,7 +331,7 @@ class VDSCurriculum(Curriculum):
             "ensemble": self.ensemble.state_dict(),  # online + target params, normalisers
             "optimizer": self.optimizer.state_dict(),
             "episodes_seen": self._episodes_seen,
-            "recent_goals": self.transform.recent_goals,
+            "proposals": self.transform.pending_state(),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -325,7 +339,7 @@ class VDSCurriculum(Curriculum):
         self.ensemble.load_state_dict(state["ensemble"])
         self.optimizer.load_state_dict(state["optimizer"])
         self._episodes_seen = int(state.get("episodes_seen", 0))
-        self.transform.recent_goals = state.get("recent_goals")
+        self.transform.load_pending_state(state.get("proposals", {}))
 
 
 def make_vds_curriculum(

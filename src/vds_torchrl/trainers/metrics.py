@@ -137,7 +137,8 @@ class MetricsWriter:
             )
         elif self.wandb_mode == "offline":
             log.info("wandb offline run in %s; upload it with `wandb sync %s`", self.wandb_dir, self.wandb_dir)
-        self._save_resolved_config(kwargs.get("config"))
+        if self.wandb_mode != "disabled":  # a disabled run has no folder of its own
+            self._save_resolved_config(kwargs.get("config"))
 
     def _init_wandb(self, mode: str, kwargs: dict[str, Any]):
         """Start a wandb run through torchrl's ``WandbLogger``; returns ``(logger, run)`` or raises."""
