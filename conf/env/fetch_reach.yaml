@@ -7,4 +7,4 @@ name: fetch_reach
 id: FetchReach-v4
 max_episode_steps: 50
 n_cycles: 10  # cycles per epoch
-n_epochs: 2  # default training length
+n_epochs: 5  # default training length

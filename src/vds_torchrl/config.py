@@ -95,12 +95,19 @@ class TrainerConfig:
 
 
 @dataclass
+class VizConfig:
+    every: int = 0  # epochs between goal-space figures (PNG in <run>/figures, and wandb); 0: off
+    grid: int = 41  # grid points per axis of the goal-space heat-maps
+
+
+@dataclass
 class Config:
     env: EnvConfig = MISSING
     algo: AlgoConfig = MISSING
     curriculum: CurriculumConfig = MISSING
     logger: LoggerConfig = MISSING
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
+    viz: VizConfig = field(default_factory=VizConfig)
     seed: int = 0  # seeds torch, numpy, python and the envs
     device: str = "auto"  # auto | cpu | cuda
     resume: str | None = None  # run folder or checkpoint to continue; "auto": this run folder's checkpoint if any

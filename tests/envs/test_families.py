@@ -6,12 +6,11 @@ import zlib
 from collections.abc import Iterator
 from typing import Any
 
+import gymnasium
+import gymnasium_robotics
 import numpy as np
 import pytest
 import torch
-
-gymnasium = pytest.importorskip("gymnasium")
-gymnasium_robotics = pytest.importorskip("gymnasium_robotics")
 
 from vds_torchrl.envs.families import (
     DistanceThresholdFamily,

@@ -244,6 +244,27 @@ class MetricsWriter:
                 self._warn(f"wandb logging failed ({err}); continuing with local files{sync}")
                 self.wandb_run = None
 
+    def log_images(self, images: dict[str, Path], step: int) -> None:
+        """Log image files to wandb as ``wandb.Image`` under ``viz/<name>``, at ``env_steps = step``.
+
+        A no-op without an active wandb run (the files stay in the run folder either way).
+        Never raises: a missing file or a wandb error is a warning, and training goes on.
+        """
+        if self.wandb_run is None or not images:
+            return
+        try:
+            import wandb
+
+            if not getattr(self, "_viz_metric_defined", False):
+                # like the scalar namespaces: the image slider follows env_steps, not wandb's own step
+                self.wandb_run.define_metric("viz/*", step_metric=STEP_METRIC)
+                self._viz_metric_defined = True
+            payload: dict[str, Any] = {f"viz/{name}": wandb.Image(str(path)) for name, path in images.items()}
+            payload[STEP_METRIC] = int(step)
+            self.wandb_run.log(payload)
+        except Exception as err:  # noqa: BLE001 - a figure must never stop a run
+            self._warn(f"wandb image logging failed ({type(err).__name__}: {err}); the files stay in {self.run_dir}")
+
     def close(self) -> None:
         """Finish the wandb run (if any) and say where its data is and how to upload it."""
         if self.wandb_run is None:

@@ -332,6 +332,9 @@ class Trainer:
                 msg = (f"epoch {metrics['epoch']} | env_steps {metrics['env_steps']} | eval/success_rate "
                        f"{metrics['eval/success_rate']:.3f} | {metrics['time/env_steps_per_s']:.0f} steps/s")
                 (bar.write if bar is not None else print)(msg)
+                viz_every = self.cfg.viz.every
+                if viz_every and (self.epoch % viz_every == 0 or self.epoch == self.n_epochs):
+                    self.render_figures()
                 every = self.cfg.trainer.checkpoint_every
                 if (every and self.epoch % every == 0) or self.epoch == self.n_epochs:
                     self.save_checkpoint()
@@ -341,6 +344,15 @@ class Trainer:
                 bar.close()
             self.writer.close()
         return history
+
+    def render_figures(self) -> list[Path]:
+        """Goal-space figures of the current policy/curriculum into ``<run>/figures`` (and wandb)."""
+        from vds_torchrl.viz.heatmaps import render_goal_figures
+
+        paths = render_goal_figures(self, self.run_dir / "figures", self.epoch, grid=self.cfg.viz.grid)
+        if paths and self.writer is not None:
+            self.writer.log_images({p.stem: p for p in paths}, step=self.env_steps)
+        return paths
 
     def _on_signal(self, signum, frame) -> None:
         self._stop_signal = signal.Signals(signum).name

@@ -1,0 +1,258 @@
+"""Goal-space figures (paper Figure 4): the maps' values, the PNGs, the checkpoint command, wandb images."""
+
+from __future__ import annotations
+
+import logging
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from tensordict.nn import TensorDictModule
+from torchrl.envs.utils import step_mdp
+
+from vds_torchrl.curriculum.vds import goal_probabilities, value_disagreement
+from vds_torchrl.envs.maze import MazeEnv, cell_index
+from vds_torchrl.trainers.metrics import MetricsWriter
+from vds_torchrl.trainers.trainer import Trainer
+from vds_torchrl.viz import heatmaps
+from vds_torchrl.viz.heatmaps import fetch_goal_maps, main, maze_goal_maps, render_goal_figures
+
+pytest.importorskip("matplotlib")
+
+TINY = ["debug=smoke", "logger=none", "algo.hidden=32"]
+MAZE_VDS = [*TINY, "env=maze_a", "curriculum=vds", "viz.every=1", "viz.grid=9"]
+
+
+def compose(overrides):
+    """``conf/config.yaml`` composed as ``vds-train`` does (the ``compose`` fixture of tests/conftest.py)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from vds_torchrl.cli import config_dir
+    from vds_torchrl.config import register_configs
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+        return hydra_compose(config_name="config", overrides=list(overrides))
+
+
+def read_png(path):
+    import matplotlib.image
+
+    return matplotlib.image.imread(path)
+
+
+@pytest.fixture(scope="module")
+def maze_run(tmp_path_factory):
+    """One tiny maze_a VDS run with figures on (trained once for the whole module)."""
+    run_dir = tmp_path_factory.mktemp("maze_vds")
+    trainer = Trainer(compose(MAZE_VDS), run_dir)
+    history = trainer.train()
+    return trainer, run_dir, history
+
+
+def direct_success(trainer, goals: torch.Tensor) -> torch.Tensor:
+    """Last-step success by an explicit step loop (no ``rollout``), one env per goal."""
+    k = trainer.keys
+    env = MazeEnv(trainer.base_env.maze_name, num_envs=goals.shape[0], max_episode_steps=trainer.T)
+    td = env.reset()
+    td.set(k.desired_goal, goals)
+    with torch.no_grad():
+        for _ in range(trainer.T):
+            td = env.step(trainer.agent.policy(td))
+            success = td.get(("next", k.is_success)).reshape(-1)
+            td = step_mdp(td)
+    return success
+
+
+# ---------------------------------------------------------------------------- mazes
+def test_training_writes_the_figure(maze_run):
+    trainer, run_dir, history = maze_run
+    png = run_dir / "figures" / "goal_space_epoch0001.png"
+    assert png.is_file()
+    image = read_png(png)
+    assert image.ndim == 3 and image.shape[1] > 2 * image.shape[0]  # three panels side by side
+    assert len(history) == 1
+
+
+def test_success_panel_equals_a_direct_rollout(maze_run):
+    trainer = maze_run[0]
+    maps = maze_goal_maps(trainer, grid=9)
+    free = np.argwhere(maps.free)
+    dist = np.linalg.norm(maps.goals[maps.free] - maps.start, axis=-1)
+    picks = free[[int(dist.argmin()), int(dist.argmax()), len(free) // 2]]  # nearest, farthest, a middle one
+    goals = torch.as_tensor(maps.goals[picks[:, 0], picks[:, 1]])
+    expected = direct_success(trainer, goals).float().numpy()
+    np.testing.assert_array_equal(maps.success[picks[:, 0], picks[:, 1]], expected)
+
+
+def test_success_panel_follows_the_goals(maze_run, monkeypatch):
+    """A policy that never moves succeeds exactly on the goals within 0.1 of the start."""
+    trainer = maze_run[0]
+    k = trainer.keys
+    still = TensorDictModule(lambda obs: torch.zeros_like(obs), in_keys=[k.observation], out_keys=[k.action])
+    monkeypatch.setattr(trainer.agent, "policy", still)
+    maps = maze_goal_maps(trainer, grid=41)
+    near = np.linalg.norm(maps.goals - maps.start, axis=-1) < 0.1
+    assert 3 <= near.sum() < 40
+    np.testing.assert_array_equal(maps.success[maps.free], near[maps.free].astype(float))
+
+
+def test_walls_masked_and_probability_sums_to_one(maze_run):
+    trainer = maze_run[0]
+    maps = maze_goal_maps(trainer, grid=9)
+    idx = cell_index(torch.as_tensor(maps.goals)).numpy()
+    free = ~maps.layout[idx[..., 0], idx[..., 1]]
+    np.testing.assert_array_equal(maps.free, free)
+    assert 0 < free.sum() < free.size
+    for panel in (maps.success, maps.q, maps.probability, maps.std):
+        np.testing.assert_array_equal(np.isnan(panel), ~free)
+    assert np.nansum(maps.probability) == pytest.approx(1.0, abs=1e-6)
+    assert "VDS" in maps.distribution_label and "ensemble" in maps.q_label
+
+
+def test_q_and_probability_panels_are_the_curriculums(maze_run):
+    """(ii) is the ensemble mean at s0, (iii) is f(std)/sum f(std) with the curriculum's f."""
+    trainer = maze_run[0]
+    maps = maze_goal_maps(trainer, grid=9)
+    goals = torch.as_tensor(maps.goals[maps.free], dtype=torch.float32)
+    s0 = MazeEnv("A", num_envs=1).reset().get("observation")  # a reset env's observation is the start
+    std, q = value_disagreement(trainer.curriculum.ensemble, trainer.agent.policy, s0, goals[None])
+    np.testing.assert_allclose(maps.q[maps.free], q[0].double().numpy(), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(maps.std[maps.free], std[0].double().numpy(), rtol=1e-5, atol=1e-7)
+    p = goal_probabilities(std[0], trainer.curriculum.transform.f)
+    np.testing.assert_allclose(maps.probability[maps.free], p.double().numpy(), rtol=1e-5, atol=1e-9)
+    recent = trainer.curriculum.recent_goals
+    np.testing.assert_array_equal(maps.recent_goals, recent.numpy())
+    assert len(recent) == 4  # 2 cycles x 2 envs chose 4 goals
+
+
+def test_uniform_curriculum(tmp_path):
+    """Without an ensemble: critic Q, uniform p, and the replay buffer's last episode goals as dots."""
+    trainer = Trainer(compose([*TINY, "env=maze_b", "curriculum=uniform"]), tmp_path)
+    trainer.train()
+    maps = maze_goal_maps(trainer, grid=9)
+    n_free = int(maps.free.sum())
+    np.testing.assert_allclose(maps.probability[maps.free], 1.0 / n_free)
+    assert maps.std is None and "critic" in maps.q_label and "uniform" in maps.distribution_label
+    stored = trainer.replay._storage.get(torch.arange(len(trainer.replay))).get("desired_goal")[:, 0]
+    np.testing.assert_array_equal(maps.recent_goals, stored.numpy())
+    assert np.isfinite(maps.q[maps.free]).all()
+    paths = render_goal_figures(trainer, tmp_path / "figs", 7, grid=9)
+    assert [p.name for p in paths] == ["goal_space_epoch0007.png"] and paths[0].is_file()
+
+
+def test_rendering_does_not_change_training(tmp_path):
+    """Figures every epoch leave the run's metrics and goal streams exactly as without them."""
+    runs = []
+    for every in (0, 1):
+        cfg = compose([*TINY, "env=maze_a", "curriculum=vds", "trainer.n_epochs=2", f"viz.every={every}"])
+        trainer = Trainer(cfg, tmp_path / str(every))
+        history = trainer.train()
+        timings = ("time/", "curriculum/proposal_ms")  # wall-clock numbers differ run to run anyway
+        runs.append([{k: v for k, v in h.items() if not k.startswith(timings)} for h in history])
+    assert runs[0] == runs[1]
+    assert len(list((tmp_path / "1" / "figures").glob("*.png"))) == 2
+    assert not (tmp_path / "0" / "figures").exists()
+
+
+# ---------------------------------------------------------------------------- checkpoint command
+def test_checkpoint_command_in_process(maze_run, tmp_path):
+    trainer, run_dir, _ = maze_run
+    metrics_before = (run_dir / "metrics.jsonl").read_bytes()
+    assert main([str(run_dir), "--out", str(tmp_path / "out"), "--grid", "9"]) == 0
+    assert (tmp_path / "out" / "goal_space_epoch0001.png").is_file()
+    assert (run_dir / "metrics.jsonl").read_bytes() == metrics_before  # the run folder is left alone
+    # the rebuilt trainer is the trained one: same maps, value for value
+    loaded = heatmaps.load_trainer(run_dir / "checkpoint.pt", tmp_path / "scratch")
+    a, b = maze_goal_maps(trainer, grid=9), maze_goal_maps(loaded, grid=9)
+    for name in ("success", "q", "probability", "recent_goals"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-6, atol=1e-9, err_msg=name)
+
+
+def test_checkpoint_command_cli(maze_run, tmp_path):
+    run_dir = maze_run[1]
+    for old in (run_dir / "figures").glob("*.png"):
+        old.unlink()
+    out = subprocess.run(
+        [sys.executable, "-m", "vds_torchrl.viz.heatmaps", str(run_dir)],
+        capture_output=True, text=True, timeout=120, env=dict(os.environ, RL_WARNINGS="0"),
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    png = run_dir / "figures" / "goal_space_epoch0001.png"  # default --out: <run>/figures
+    assert png.is_file() and str(png) in out.stdout
+    assert read_png(png).shape[1] > 2 * read_png(png).shape[0]
+
+
+def test_checkpoint_command_bad_target(tmp_path, capsys):
+    assert main([str(tmp_path)]) == 1
+    assert "no checkpoint there" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------- robotics
+def test_fetch_reach_top_down(tmp_path):
+    cfg = compose([*TINY, "env=fetch_reach", "curriculum=vds", "viz.every=1", "viz.grid=9"])
+    trainer = Trainer(cfg, tmp_path)
+    trainer.train()
+    png = tmp_path / "figures" / "goal_space_epoch0001.png"
+    assert png.is_file() and read_png(png).ndim == 3
+    maps = fetch_goal_maps(trainer, n=81)
+    assert maps.candidates.shape == (81, 3) and maps.q.shape == maps.probability.shape == (81,)
+    assert maps.probability.sum() == pytest.approx(1.0, abs=1e-6)
+    assert maps.recent_goals.shape == (4, 3)
+
+
+def test_hand_has_no_figure(tmp_path):
+    trainer = Trainer(compose([*TINY, "env=hand_reach"]), tmp_path)
+    assert render_goal_figures(trainer, tmp_path / "figs", 1, grid=9) == []
+    assert not (tmp_path / "figs").exists()
+
+
+# ---------------------------------------------------------------------------- wandb images
+class FakeRun:
+    def __init__(self, fail: bool = False):
+        self.logged, self.defined, self.fail = [], [], fail
+
+    def define_metric(self, name, step_metric=None):
+        self.defined.append((name, step_metric))
+
+    def log(self, payload):
+        if self.fail:
+            raise ConnectionError("wandb is gone")
+        self.logged.append(payload)
+
+
+def test_log_images_to_wandb(maze_run, tmp_path):
+    wandb = pytest.importorskip("wandb")
+    png = next((maze_run[1] / "figures").glob("*.png"))
+    writer = MetricsWriter(tmp_path, "none")
+    writer.log_images({"goal_space": png}, step=123)  # no wandb run: nothing happens
+    writer.wandb_run = FakeRun()
+    writer.log_images({"goal_space": png}, step=123)
+    writer.log_images({"goal_space": png}, step=456)
+    (first, second) = writer.wandb_run.logged
+    assert isinstance(first["viz/goal_space"], wandb.Image) and first["env_steps"] == 123
+    assert second["env_steps"] == 456
+    assert writer.wandb_run.defined == [("viz/*", "env_steps")]
+    writer.wandb_run = None  # nothing to finish
+
+
+def test_log_images_never_raises(maze_run, tmp_path, caplog):
+    pytest.importorskip("wandb")
+    png = next((maze_run[1] / "figures").glob("*.png"))
+    writer = MetricsWriter(tmp_path, "none")
+    writer.wandb_run = FakeRun()
+    with caplog.at_level(logging.WARNING):
+        writer.log_images({"goal_space": tmp_path / "missing.png"}, step=1)  # wandb.Image cannot read it
+    assert "image logging failed" in caplog.text and not writer.wandb_run.logged
+    caplog.clear()
+    writer.wandb_run = FakeRun(fail=True)
+    with caplog.at_level(logging.WARNING):
+        writer.log_images({"goal_space": png}, step=2)  # the run itself fails
+    assert "image logging failed" in caplog.text and "wandb is gone" in caplog.text
+    writer.wandb_run = None
