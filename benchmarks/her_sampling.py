@@ -79,10 +79,17 @@ def make_torchrl(ep: dict[str, torch.Tensor], family):
     done[:, -1] = True
     td = TensorDict(
         {
-            "observation": obs[:, :T], "achieved_goal": ag[:, :T], "desired_goal": dg, "action": act,
+            "observation": obs[:, :T],
+            "achieved_goal": ag[:, :T],
+            "desired_goal": dg,
+            "action": act,
             "next": {
-                "observation": obs[:, 1:], "achieved_goal": ag[:, 1:], "desired_goal": dg,
-                "reward": family.reward(ag[:, 1:], dg).unsqueeze(-1), "done": done, "terminated": torch.zeros_like(done),
+                "observation": obs[:, 1:],
+                "achieved_goal": ag[:, 1:],
+                "desired_goal": dg,
+                "reward": family.reward(ag[:, 1:], dg).unsqueeze(-1),
+                "done": done,
+                "terminated": torch.zeros_like(done),
             },
         },
         batch_size=[N_EPISODES, T],
@@ -92,8 +99,12 @@ def make_torchrl(ep: dict[str, torch.Tensor], family):
         return family.reward(batch.get(("next", "achieved_goal")), batch.get("desired_goal")).unsqueeze(-1)
 
     rb = HERReplayBuffer(
-        reward_fn, her_ratio=HER_RATIO, strategy="future", achieved_goal_key=("next", "achieved_goal"),
-        storage=LazyTensorStorage(N_EPISODES * T), batch_size=BATCH,
+        reward_fn,
+        her_ratio=HER_RATIO,
+        strategy="future",
+        achieved_goal_key=("next", "achieved_goal"),
+        storage=LazyTensorStorage(N_EPISODES * T),
+        batch_size=BATCH,
     )
     rb.extend(td)
     return rb
@@ -116,7 +127,9 @@ def time_calls(fn, n: int) -> list[float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer calls (same 1e6 transitions)")
-    parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: leave torch's default)")
+    parser.add_argument(
+        "--threads", type=int, default=None, help="torch.set_num_threads (default: leave torch's default)"
+    )
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
     os.environ.setdefault("RL_WARNINGS", "0")
@@ -191,14 +204,22 @@ def main() -> None:
         "wall_s": time.perf_counter() - t_start,
     }
     print(f"sample({BATCH}) from {N_EPISODES * T:.0e} transitions, median of {len(t_ours)} calls each:")
-    print(f"  ours     {ours_ms:.3f} ms   (p10-p90 {result['ours_p10_p90_ms'][0]:.3f}-{result['ours_p10_p90_ms'][1]:.3f})")
-    print(f"  torchrl  {torchrl_ms:.3f} ms   (p10-p90 {result['torchrl_p10_p90_ms'][0]:.3f}-{result['torchrl_p10_p90_ms'][1]:.3f})"
-          f"  + {result['torchrl_cache_rebuild_ms']:.2f} ms cache rebuild after each write")
-    print(f"  batch {BIG_BATCH}: ours {result['ours_ms_batch3000']:.2f} ms, torchrl {result['torchrl_ms_batch3000']:.2f} ms")
+    print(
+        f"  ours     {ours_ms:.3f} ms   (p10-p90 {result['ours_p10_p90_ms'][0]:.3f}-{result['ours_p10_p90_ms'][1]:.3f})"
+    )
+    print(
+        f"  torchrl  {torchrl_ms:.3f} ms   (p10-p90 {result['torchrl_p10_p90_ms'][0]:.3f}-{result['torchrl_p10_p90_ms'][1]:.3f})"
+        f"  + {result['torchrl_cache_rebuild_ms']:.2f} ms cache rebuild after each write"
+    )
+    print(
+        f"  batch {BIG_BATCH}: ours {result['ours_ms_batch3000']:.2f} ms, torchrl {result['torchrl_ms_batch3000']:.2f} ms"
+    )
     verdict = "no slower" if ours_ms <= torchrl_ms else "SLOWER"
     print(f"  ours/torchrl {result['ratio']:.2f} ({verdict}; target <= 1.0)")
-    print(f"  storage {result['storage_mb']['ours']:.0f} MB (ours) vs {result['storage_mb']['torchrl']:.0f} MB (torchrl);"
-          f" relabelled fraction {relabelled:.3f}; torch threads {torch.get_num_threads()}")
+    print(
+        f"  storage {result['storage_mb']['ours']:.0f} MB (ours) vs {result['storage_mb']['torchrl']:.0f} MB (torchrl);"
+        f" relabelled fraction {relabelled:.3f}; torch threads {torch.get_num_threads()}"
+    )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {args.out}")

@@ -16,10 +16,14 @@ process, in interleaved rounds so that a load change on the machine hits all of 
   n_sampled_goal=4), net_arch [256, 256, 256], batch 256, train_freq 100 steps with
   40 gradient steps, 1 env, for as many env steps as ours per round.
 
-Each figure is the median over rounds. ``breakdown`` splits a cycle of ours into
-collect (policy + env plumbing, with the simulator's share), store, sample, update,
-target/curriculum and other, from timers wrapped around the trainer's own methods;
-``profile_top`` lists the top functions of a cProfile of a few cycles.
+Rates are medians over rounds; ratios are medians of the within-round ratios;
+``best_of_rounds`` keeps the fastest round of each (the least disturbed by other load).
+The same figures from process CPU time are under ``cpu_time``: on a shared machine with
+torch at one thread they do not count the time other processes took. ``breakdown``
+splits a cycle of ours into collect (policy + env plumbing, with the simulator's
+share), store, sample, update, target/curriculum and other, from timers wrapped around
+the trainer's own methods; ``profile_top`` lists the top functions of a cProfile of a
+few cycles.
 
     python benchmarks/throughput.py [--quick] [--threads N] [--no-sb3] [--out PATH]
 
@@ -117,9 +121,18 @@ def make_trainer(run_dir: str, n_cycles: int, device: str, threads: int | None, 
 
     register_configs()
     overrides = [
-        "env=fetch_push", "algo=ddpg_her", "curriculum=uniform", "logger=none", "trainer.progress_bar=false",
-        f"trainer.n_cycles={n_cycles}", "trainer.n_test_rollouts=1", f"device={device}", f"seed={seed}",
-        f"env.num_envs={NUM_ENVS}", f"algo.n_batches={UPDATES_PER_CYCLE}", f"algo.batch_size={BATCH}",
+        "env=fetch_push",
+        "algo=ddpg_her",
+        "curriculum=uniform",
+        "logger=none",
+        "trainer.progress_bar=false",
+        f"trainer.n_cycles={n_cycles}",
+        "trainer.n_test_rollouts=1",
+        f"device={device}",
+        f"seed={seed}",
+        f"env.num_envs={NUM_ENVS}",
+        f"algo.n_batches={UPDATES_PER_CYCLE}",
+        f"algo.batch_size={BATCH}",
     ]
     if threads:
         overrides.append(f"trainer.num_threads={threads}")
@@ -158,8 +171,10 @@ def trainer_round(trainer, timers: Timers, n_cycles: int) -> dict[str, float]:
     cycles_s = m["time/collect_s"] + m["time/update_s"] + m["time/curriculum_s"]
     cycles_cpu = clock.cpu - d.get("cpu_evaluate", 0.0)
     per = 1e3 / n_cycles  # seconds over the round -> ms per cycle
-    out = {"env_steps_per_s": n_cycles * STEPS_PER_CYCLE / cycles_s,
-           "cpu_env_steps_per_s": n_cycles * STEPS_PER_CYCLE / cycles_cpu}
+    out = {
+        "env_steps_per_s": n_cycles * STEPS_PER_CYCLE / cycles_s,
+        "cpu_env_steps_per_s": n_cycles * STEPS_PER_CYCLE / cycles_cpu,
+    }
     for prefix, total in (("", cycles_s), ("cpu_", cycles_cpu)):
         parts = {f"{prefix}{k}_ms": d.get(f"{prefix}{k}", 0.0) * per for k in PARTS[:-1]}
         parts[f"{prefix}other_ms"] = total * per - sum(parts.values())
@@ -276,14 +291,20 @@ def make_sb3(seed: int = 0):
     env = gym.make(ENV_ID)
     n_act = env.action_space.shape[0]
     return DDPG(
-        "MultiInputPolicy", env,
+        "MultiInputPolicy",
+        env,
         replay_buffer_class=HerReplayBuffer,
         replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"),
         policy_kwargs=dict(net_arch=[HIDDEN] * LAYERS),
-        batch_size=BATCH, train_freq=(STEPS_PER_CYCLE, "step"), gradient_steps=UPDATES_PER_CYCLE,
-        learning_starts=STEPS_PER_CYCLE, buffer_size=1_000_000,
+        batch_size=BATCH,
+        train_freq=(STEPS_PER_CYCLE, "step"),
+        gradient_steps=UPDATES_PER_CYCLE,
+        learning_starts=STEPS_PER_CYCLE,
+        buffer_size=1_000_000,
         action_noise=NormalActionNoise(np.zeros(n_act), 0.2 * np.ones(n_act)),
-        device="cpu", verbose=0, seed=seed,
+        device="cpu",
+        verbose=0,
+        seed=seed,
     )
 
 
@@ -309,13 +330,19 @@ def profile_cycles(trainer, n_cycles: int, top: int = 15) -> list[dict[str, obje
     stats = pstats.Stats(prof)
     total = sum(v[2] for v in stats.stats.values())
     rows = []
-    for (file, line, fn), (_, ncalls, tottime, cumtime, _) in sorted(stats.stats.items(), key=lambda kv: -kv[1][2])[:top]:
+    for (file, line, fn), (_, ncalls, tottime, cumtime, _) in sorted(stats.stats.items(), key=lambda kv: -kv[1][2])[
+        :top
+    ]:
         short = file.split("site-packages/")[-1].split("src/")[-1]
-        rows.append({
-            "function": f"{short}:{line}({fn})", "calls_per_cycle": ncalls / n_cycles,
-            "tottime_ms_per_cycle": 1e3 * tottime / n_cycles, "cumtime_ms_per_cycle": 1e3 * cumtime / n_cycles,
-            "share_of_profiled": tottime / total,
-        })
+        rows.append(
+            {
+                "function": f"{short}:{line}({fn})",
+                "calls_per_cycle": ncalls / n_cycles,
+                "tottime_ms_per_cycle": 1e3 * tottime / n_cycles,
+                "cumtime_ms_per_cycle": 1e3 * cumtime / n_cycles,
+                "share_of_profiled": tottime / total,
+            }
+        )
     return rows
 
 
@@ -323,7 +350,9 @@ def profile_cycles(trainer, n_cycles: int, top: int = 15) -> list[dict[str, obje
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer, shorter rounds (under a minute)")
-    parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: leave torch's default)")
+    parser.add_argument(
+        "--threads", type=int, default=None, help="torch.set_num_threads (default: leave torch's default)"
+    )
     parser.add_argument("--device", default="cpu", help="device of our trainer and the pure-torch update (default cpu)")
     parser.add_argument("--no-sb3", action="store_true", help="skip stable-baselines3 even if installed")
     parser.add_argument("--no-profile", action="store_true", help="skip the cProfile pass")
@@ -335,6 +364,12 @@ def main() -> None:
 
     rounds, cycles = (2, 2) if args.quick else (6, 4)
     load_start = load_average()
+    if load_start is not None and torch.get_num_threads() > 1 and load_start > 0.5:
+        print(
+            f"note: load average {load_start:.1f} with {torch.get_num_threads()} torch threads on {os.cpu_count()} CPUs:"
+            " multi-threaded torch slows down several-fold when it shares the cores; --threads 1 gives steadier figures",
+            flush=True,
+        )
     t_start = time.perf_counter()
 
     run_dir = tempfile.mkdtemp(prefix="vds_throughput_")
@@ -346,8 +381,14 @@ def main() -> None:
     env = raw_env()
     env_state, rng = {"t": 0}, np.random.default_rng(0)
     time_raw_env(env, rng, 50, env_state)
-    pure = PureDDPG(env.observation_space["observation"].shape[0], env.observation_space["desired_goal"].shape[0],
-                    env.action_space.shape[0], float(env.action_space.high[0]), 1.0 - 1.0 / T, args.device)
+    pure = PureDDPG(
+        env.observation_space["observation"].shape[0],
+        env.observation_space["desired_goal"].shape[0],
+        env.action_space.shape[0],
+        float(env.action_space.high[0]),
+        1.0 - 1.0 / T,
+        args.device,
+    )
     time_pure_update(pure, 10)
 
     sb3 = None if args.no_sb3 else make_sb3()
@@ -364,9 +405,11 @@ def main() -> None:
             per_round[f"{prefix}t_env_ms"].append(1e3 * t_env[i])
             per_round[f"{prefix}t_update_ms"].append(1e3 * t_upd[i])
             per_round[f"{prefix}roofline_env_steps_per_s"].append(roofline(t_env[i], t_upd[i]))
-        line = (f"round {r + 1}/{rounds} (wall | cpu): ours {per_round['env_steps_per_s'][-1]:6.1f} | "
-                f"{per_round['cpu_env_steps_per_s'][-1]:6.1f}   roofline {per_round['roofline_env_steps_per_s'][-1]:6.1f} | "
-                f"{per_round['cpu_roofline_env_steps_per_s'][-1]:6.1f}")
+        line = (
+            f"round {r + 1}/{rounds} (wall | cpu): ours {per_round['env_steps_per_s'][-1]:6.1f} | "
+            f"{per_round['cpu_env_steps_per_s'][-1]:6.1f}   roofline {per_round['roofline_env_steps_per_s'][-1]:6.1f} | "
+            f"{per_round['cpu_roofline_env_steps_per_s'][-1]:6.1f}"
+        )
         if sb3 is not None:
             wall, cpu = sb3_round(sb3, cycles * STEPS_PER_CYCLE)
             per_round["sb3_env_steps_per_s"].append(wall)
@@ -376,17 +419,38 @@ def main() -> None:
 
     med = {k: statistics.median(v) for k, v in per_round.items()}
 
+    def paired(num: str, den: str) -> list[float]:
+        return [a / b for a, b in zip(per_round[num], per_round[den])]
+
     def summary(prefix: str) -> dict[str, object]:
         """Headline figures and the per-cycle breakdown, wall-clock (``""``) or CPU time (``"cpu_"``)."""
         p = prefix
         ours = med[f"{p}env_steps_per_s"]
         roof = roofline(med[f"{p}t_env_ms"] / 1e3, med[f"{p}t_update_ms"] / 1e3)
         out: dict[str, object] = {
-            "env_steps_per_s": ours, "roofline_env_steps_per_s": roof, "ratio_vs_roofline": ours / roof,
+            "env_steps_per_s": ours,
+            "roofline_env_steps_per_s": roof,
+            # ratios: median over rounds of the ratio within each round (paired, so a load
+            # change during one round moves both sides); rates: medians over rounds
+            "ratio_vs_roofline": statistics.median(paired(f"{p}env_steps_per_s", f"{p}roofline_env_steps_per_s")),
         }
         if sb3 is not None:
             out["sb3_env_steps_per_s"] = med[f"{p}sb3_env_steps_per_s"]
-            out["ratio_vs_sb3"] = ours / med[f"{p}sb3_env_steps_per_s"]
+            out["ratio_vs_sb3"] = statistics.median(paired(f"{p}env_steps_per_s", f"{p}sb3_env_steps_per_s"))
+            # the most any implementation of this schedule at the roofline could reach
+            out["roofline_over_sb3"] = statistics.median(
+                paired(f"{p}roofline_env_steps_per_s", f"{p}sb3_env_steps_per_s")
+            )
+        # best round (least disturbed by other load): max rate over rounds
+        best = {
+            "env_steps_per_s": max(per_round[f"{p}env_steps_per_s"]),
+            "roofline_env_steps_per_s": max(per_round[f"{p}roofline_env_steps_per_s"]),
+        }
+        best["ratio_vs_roofline"] = best["env_steps_per_s"] / best["roofline_env_steps_per_s"]
+        if sb3 is not None:
+            best["sb3_env_steps_per_s"] = max(per_round[f"{p}sb3_env_steps_per_s"])
+            best["ratio_vs_sb3"] = best["env_steps_per_s"] / best["sb3_env_steps_per_s"]
+        out["best_of_rounds"] = best
         cycle = med[f"{p}cycle_ms"]
         b: dict[str, object] = {f"{k}_ms": med[f"{p}{k}_ms"] for k in PARTS}
         b["cycle_ms"] = cycle
@@ -427,22 +491,33 @@ def main() -> None:
         result["sb3_version"] = stable_baselines3.__version__
     result["breakdown"] = wall["breakdown"]
     result["cpu_time"] = cpu
-    result.update({
-        "epoch_env_steps_per_s_with_eval": epoch_rate,
-        "torch_threads": torch.get_num_threads(),
-        "threads_flag": args.threads,
-        "device": args.device,
-        "rounds": rounds,
-        "cycles_per_round": cycles,
-        "per_round": {k: per_round[k] for k in (
-            "env_steps_per_s", "roofline_env_steps_per_s", "sb3_env_steps_per_s",
-            "cpu_env_steps_per_s", "cpu_roofline_env_steps_per_s", "cpu_sb3_env_steps_per_s") if k in per_round},
-        "torch": torch.__version__,
-        "cpu_count": os.cpu_count(),
-        "machine": platform.processor() or platform.machine(),
-        "load_average_start": load_start,
-        "load_average_end": load_average(),
-    })
+    result.update(
+        {
+            "epoch_env_steps_per_s_with_eval": epoch_rate,
+            "torch_threads": torch.get_num_threads(),
+            "threads_flag": args.threads,
+            "device": args.device,
+            "rounds": rounds,
+            "cycles_per_round": cycles,
+            "per_round": {
+                k: per_round[k]
+                for k in (
+                    "env_steps_per_s",
+                    "roofline_env_steps_per_s",
+                    "sb3_env_steps_per_s",
+                    "cpu_env_steps_per_s",
+                    "cpu_roofline_env_steps_per_s",
+                    "cpu_sb3_env_steps_per_s",
+                )
+                if k in per_round
+            },
+            "torch": torch.__version__,
+            "cpu_count": os.cpu_count(),
+            "machine": platform.processor() or platform.machine(),
+            "load_average_start": load_start,
+            "load_average_end": load_average(),
+        }
+    )
     if not args.no_profile:
         result["profile_top"] = profile_cycles(trainer, 1 if args.quick else cycles)
     result["wall_s"] = time.perf_counter() - t_start
@@ -451,18 +526,32 @@ def main() -> None:
         b = s["breakdown"]
         print(f"\n[{name}]")
         print(f"ours      {s['env_steps_per_s']:8.1f} env-steps/s  (training cycles only)")
-        print(f"roofline  {s['roofline_env_steps_per_s']:8.1f} env-steps/s  (t_env {b['raw_env_step_ms']:.2f} ms, "
-              f"t_update {b['pure_update_ms_each']:.2f} ms) -> ours/roofline {s['ratio_vs_roofline']:.2f} (target >= {TARGET_VS_ROOFLINE})")
+        print(
+            f"roofline  {s['roofline_env_steps_per_s']:8.1f} env-steps/s  (t_env {b['raw_env_step_ms']:.2f} ms, "
+            f"t_update {b['pure_update_ms_each']:.2f} ms) -> ours/roofline {s['ratio_vs_roofline']:.2f} (target >= {TARGET_VS_ROOFLINE})"
+        )
         if sb3 is not None:
-            print(f"sb3       {s['sb3_env_steps_per_s']:8.1f} env-steps/s  -> ours/sb3 {s['ratio_vs_sb3']:.2f} (target >= {TARGET_VS_SB3})")
+            print(
+                f"sb3       {s['sb3_env_steps_per_s']:8.1f} env-steps/s  -> ours/sb3 {s['ratio_vs_sb3']:.2f} (target >= {TARGET_VS_SB3};"
+                f" roofline/sb3 {s['roofline_over_sb3']:.2f} bounds it)"
+            )
         else:
             print("sb3       not run (stable-baselines3 not importable, or --no-sb3)")
+        bb = s["best_of_rounds"]
+        print(
+            f"best round: ours {bb['env_steps_per_s']:.1f}, roofline {bb['roofline_env_steps_per_s']:.1f}"
+            + (f", sb3 {bb['sb3_env_steps_per_s']:.1f}" if sb3 is not None else "")
+            + f" -> ours/roofline {bb['ratio_vs_roofline']:.2f}"
+            + (f", ours/sb3 {bb['ratio_vs_sb3']:.2f}" if sb3 is not None else "")
+        )
         print(f"per cycle of 100 env steps: {b['cycle_ms']:.0f} ms (roofline {b['roofline_cycle_ms']:.0f} ms)")
         for k in PARTS:
             print(f"  {k:24s} {b[f'{k}_ms']:8.1f} ms  ({b['share'][k]:5.1%})")
-        print(f"  collect = simulator {b['collect_env_sim_ms']:.1f} ms + policy/plumbing {b['collect_policy_and_plumbing_ms']:.1f} ms;"
-              f" update each: ours {b['ours_update_ms_each']:.2f} ms vs pure torch {b['pure_update_ms_each']:.2f} ms;"
-              f" sample each {b['ours_sample_ms_each']:.2f} ms")
+        print(
+            f"  collect = simulator {b['collect_env_sim_ms']:.1f} ms + policy/plumbing {b['collect_policy_and_plumbing_ms']:.1f} ms;"
+            f" update each: ours {b['ours_update_ms_each']:.2f} ms vs pure torch {b['pure_update_ms_each']:.2f} ms;"
+            f" sample each {b['ours_sample_ms_each']:.2f} ms"
+        )
         print("  ms over the roofline: " + ", ".join(f"{k} {v:+.0f}" for k, v in b["excess_over_roofline_ms"].items()))
     print(f"\nBaselines epoch incl. 10 eval rollouts per env (wall): {epoch_rate:.1f} env-steps/s")
     if "profile_top" in result:
@@ -470,8 +559,10 @@ def main() -> None:
         for row in result["profile_top"][:10]:
             print(f"  {row['tottime_ms_per_cycle']:7.1f} ms/cycle  {row['function']}")
     busy = load_start is not None and load_start > (os.cpu_count() or 1) - torch.get_num_threads() + 0.5
-    print(f"torch threads {torch.get_num_threads()}, load average {load_start} -> {result['load_average_end']}"
-          + ("  (machine busy: trust the CPU-time figures, and --threads 1)" if busy else ""))
+    print(
+        f"torch threads {torch.get_num_threads()}, load average {load_start} -> {result['load_average_end']}"
+        + ("  (machine busy: trust the CPU-time figures, and --threads 1)" if busy else "")
+    )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {args.out}")

@@ -49,7 +49,9 @@ def train(cfg: DictConfig) -> float:
     except (ConfigError, CheckpointError) as err:
         print(f"vds-train: error: {err}", file=sys.stderr, flush=True)
         sys.exit(2)
-    print(f"vds-train: run folder {run_dir}" + (f" (resumed at epoch {trainer.epoch})" if checkpoint else ""), flush=True)
+    print(
+        f"vds-train: run folder {run_dir}" + (f" (resumed at epoch {trainer.epoch})" if checkpoint else ""), flush=True
+    )
     try:
         history = trainer.train()
     except (Interrupted, NonFiniteError) as err:

@@ -32,7 +32,9 @@ class GoalKeys:
         """Return a copy with some keys renamed (like torchrl's ``set_keys``)."""
         unknown = set(kwargs) - {f.name for f in dataclasses.fields(self)}
         if unknown:
-            raise ValueError(f"unknown key names {sorted(unknown)}; valid: {[f.name for f in dataclasses.fields(self)]}")
+            raise ValueError(
+                f"unknown key names {sorted(unknown)}; valid: {[f.name for f in dataclasses.fields(self)]}"
+            )
         return dataclasses.replace(self, **kwargs)
 
 

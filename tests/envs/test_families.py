@@ -48,9 +48,7 @@ class EnvCase:
         self.env = gymnasium.make(env_id)
         self.unwrapped: Any = self.env.unwrapped
         self.family = family_from_gym_env(self.unwrapped)
-        self.goals = np.stack(
-            [self.env.reset(seed=s)[0]["desired_goal"] for s in range(N_RESETS)]
-        ).astype(np.float64)
+        self.goals = np.stack([self.env.reset(seed=s)[0]["desired_goal"] for s in range(N_RESETS)]).astype(np.float64)
         self.rng = np.random.default_rng(zlib.crc32(env_id.encode()))
 
 
@@ -61,9 +59,7 @@ def case(request: pytest.FixtureRequest) -> Iterator[EnvCase]:
     c.env.close()
 
 
-def _radii(
-    rng: np.random.Generator, n: int, threshold: float, lo: float, hi: float
-) -> np.ndarray:
+def _radii(rng: np.random.Generator, n: int, threshold: float, lo: float, hi: float) -> np.ndarray:
     """Errors log-uniform in [lo, hi] * threshold; 20% within 1% and 10% within 1e-5 of the threshold.
 
     The 1e-5 band is below float32 resolution of the distance, so it only passes if the family
@@ -73,9 +69,7 @@ def _radii(
     kind = rng.random(n)
     near, very_near = kind < 0.2, (kind >= 0.2) & (kind < 0.3)
     r[near] = threshold * rng.uniform(0.99, 1.01, size=int(near.sum()))
-    r[very_near] = threshold * rng.uniform(
-        1 - 1e-5, 1 + 1e-5, size=int(very_near.sum())
-    )
+    r[very_near] = threshold * rng.uniform(1 - 1e-5, 1 + 1e-5, size=int(very_near.sum()))
     return r
 
 
@@ -131,9 +125,7 @@ def _sample_pairs(c: EnvCase, n: int) -> tuple[np.ndarray, np.ndarray]:
     return achieved.astype(np.float32), desired.astype(np.float32)
 
 
-def _env_reference(
-    c: EnvCase, achieved: np.ndarray, desired: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def _env_reference(c: EnvCase, achieved: np.ndarray, desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(reward, success) from the env itself on a flat [N, goal_dim] float64 batch."""
     u = c.unwrapped
     ag, g = achieved.astype(np.float64), desired.astype(np.float64)
@@ -148,9 +140,7 @@ def _env_reference(
     return np.asarray(reward, dtype=np.float32), np.asarray(success).astype(bool)
 
 
-def _family_outputs(
-    fam: GoalFamily, achieved: np.ndarray, desired: np.ndarray
-) -> tuple[torch.Tensor, torch.Tensor]:
+def _family_outputs(fam: GoalFamily, achieved: np.ndarray, desired: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
     ag = torch.as_tensor(achieved, dtype=torch.float32)
     g = torch.as_tensor(desired, dtype=torch.float32)
     return fam.reward(ag, g), fam.success(ag, g)
@@ -191,9 +181,7 @@ def test_batch_shape_2d(case: EnvCase) -> None:
     # the env's quat_mul only handles 1-d/2-d arrays, so the reference is computed flat
     ref_reward, ref_success = _env_reference(case, achieved, desired)
     dim = case.family.goal_dim
-    reward, success = _family_outputs(
-        case.family, achieved.reshape(4, 8, dim), desired.reshape(4, 8, dim)
-    )
+    reward, success = _family_outputs(case.family, achieved.reshape(4, 8, dim), desired.reshape(4, 8, dim))
     assert reward.shape == (4, 8) and success.shape == (4, 8)
     np.testing.assert_array_equal(reward.numpy(), ref_reward.reshape(4, 8))
     np.testing.assert_array_equal(success.numpy(), ref_success.reshape(4, 8))

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 from exp_helpers import compose_hydra, vds_available
+from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 
 from vds_torchrl.cli import config_dir
@@ -63,7 +64,8 @@ def test_jobs_compose_with_the_papers_settings(experiment):
         assert (c.ensemble_size, c.n_candidates, c.ensemble_batch_size, c.ensemble_n_batches) == (3, 1000, 1000, 100)
         assert cfg.logger.group == f"{experiment}-{env}-{curriculum}"
         assert experiment in cfg.logger.tags
-        # the default sweep layout: <sweep dir>/<env>/<curriculum>/seed=<n>
+        # the default sweep layout: <sweep dir>/<env>/<curriculum choice>/seed=<n> (resolved as in a real job)
+        HydraConfig.instance().set_config(cfg)
         assert cfg.hydra.sweep.subdir == f"{env}/{curriculum}/seed=3"
     # the experiment leaves the sizes to the groups, so debug=smoke still shrinks every run of the sweep
     smoke = compose_hydra([f"experiment={experiment}", "debug=smoke"])

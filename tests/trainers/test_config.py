@@ -14,10 +14,22 @@ from vds_torchrl.trainers.trainer import ConfigError, Trainer, relabel_probabili
 
 ENV_CHOICES = sorted(p.stem for p in (Path(config_dir()) / "env").glob("*.yaml"))
 REQUIRED = {
-    "fetch_reach", "fetch_push", "fetch_pick_and_place", "fetch_slide", "hand_reach", "hand_manipulate_block",
-    "hand_manipulate_block_rotate_parallel", "hand_manipulate_block_rotate_xyz", "hand_manipulate_block_rotate_z",
-    "hand_manipulate_egg", "hand_manipulate_egg_rotate", "hand_manipulate_pen", "hand_manipulate_pen_rotate",
-    "maze_a", "maze_b", "maze_c",
+    "fetch_reach",
+    "fetch_push",
+    "fetch_pick_and_place",
+    "fetch_slide",
+    "hand_reach",
+    "hand_manipulate_block",
+    "hand_manipulate_block_rotate_parallel",
+    "hand_manipulate_block_rotate_xyz",
+    "hand_manipulate_block_rotate_z",
+    "hand_manipulate_egg",
+    "hand_manipulate_egg_rotate",
+    "hand_manipulate_pen",
+    "hand_manipulate_pen_rotate",
+    "maze_a",
+    "maze_b",
+    "maze_c",
 }
 
 

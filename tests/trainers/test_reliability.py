@@ -18,9 +18,20 @@ from vds_torchrl.trainers.checkpoint import CheckpointError, load_checkpoint
 from vds_torchrl.trainers.trainer import NonFiniteError, Trainer
 
 # a maze run long enough to be killed in the middle of an epoch (~1-2 s per epoch)
-LONG_TINY = ["env=maze_a", "logger=none", "algo.hidden=32", "algo.n_batches=10", "algo.batch_size=64",
-             "trainer.n_cycles=12", "trainer.n_epochs=3", "trainer.n_test_rollouts=1", "trainer.progress_bar=false",
-             "curriculum.n_candidates=16", "curriculum.ensemble_batch_size=32", "curriculum.ensemble_n_batches=2"]
+LONG_TINY = [
+    "env=maze_a",
+    "logger=none",
+    "algo.hidden=32",
+    "algo.n_batches=10",
+    "algo.batch_size=64",
+    "trainer.n_cycles=12",
+    "trainer.n_epochs=3",
+    "trainer.n_test_rollouts=1",
+    "trainer.progress_bar=false",
+    "curriculum.n_candidates=16",
+    "curriculum.ensemble_batch_size=32",
+    "curriculum.ensemble_n_batches=2",
+]
 
 
 def cli(*args: str, **kw) -> list[str]:
@@ -45,7 +56,10 @@ def test_checkpoint_round_trip_equals(compose, tiny, tmp_path):
         assert torch.equal(v, other.agent.normalizer.state_dict()[k])
     assert len(other.replay) == len(trainer.replay) == 4
     assert (other.replay._storage._storage[:4] == trainer.replay._storage._storage[:4]).all()
-    assert other.agent.critic_optim.state_dict()["state"][0]["step"] == trainer.agent.critic_optim.state_dict()["state"][0]["step"]
+    assert (
+        other.agent.critic_optim.state_dict()["state"][0]["step"]
+        == trainer.agent.critic_optim.state_dict()["state"][0]["step"]
+    )
     assert (other.epoch, other.env_steps) == (trainer.epoch, trainer.env_steps)
     # the loaded env streams continue where the saved ones stopped: same next goals
     assert torch.equal(trainer.base_env.reset()["desired_goal"], other.base_env.reset()["desired_goal"])
@@ -56,8 +70,9 @@ def test_kill9_mid_epoch_then_resume_gives_same_metrics(tmp_path):
     env = dict(os.environ, RL_WARNINGS="0")
     ref_dir, run_dir = tmp_path / "ref", tmp_path / "run"
     subprocess.run(cli(*LONG_TINY, f"hydra.run.dir={ref_dir}"), check=True, env=env, capture_output=True, timeout=600)
-    proc = subprocess.Popen(cli(*LONG_TINY, f"hydra.run.dir={run_dir}"), env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        cli(*LONG_TINY, f"hydra.run.dir={run_dir}"), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     metrics = run_dir / "metrics.jsonl"
     deadline = time.time() + 300
     while time.time() < deadline and not (metrics.exists() and metrics.read_text().count("\n") >= 1):
@@ -66,8 +81,13 @@ def test_kill9_mid_epoch_then_resume_gives_same_metrics(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert read_metrics(run_dir)[0]["epoch"] == 1
-    out = subprocess.run(cli(f"resume={run_dir}", f"hydra.run.dir={tmp_path / 'resume_log'}"), env=env,
-                         capture_output=True, text=True, timeout=600)
+    out = subprocess.run(
+        cli(f"resume={run_dir}", f"hydra.run.dir={tmp_path / 'resume_log'}"),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert "resumed at epoch" in out.stdout
     assert read_metrics(run_dir) == read_metrics(ref_dir)
@@ -76,8 +96,13 @@ def test_kill9_mid_epoch_then_resume_gives_same_metrics(tmp_path):
 def test_sigterm_writes_checkpoint_and_resume_finishes(tmp_path):
     env = dict(os.environ, RL_WARNINGS="0")
     run_dir = tmp_path / "run"
-    proc = subprocess.Popen(cli(*LONG_TINY, f"hydra.run.dir={run_dir}", "trainer.checkpoint_every=0"), env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        cli(*LONG_TINY, f"hydra.run.dir={run_dir}", "trainer.checkpoint_every=0"),
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     metrics = run_dir / "metrics.jsonl"
     deadline = time.time() + 300
     while time.time() < deadline and not metrics.exists():
@@ -88,8 +113,13 @@ def test_sigterm_writes_checkpoint_and_resume_finishes(tmp_path):
     assert "resume=" in err
     state = load_checkpoint(run_dir / "checkpoint.pt")
     assert state["epoch"] >= 1
-    out = subprocess.run(cli(f"resume={run_dir}", f"hydra.run.dir={tmp_path / 'log'}"), env=env,
-                         capture_output=True, text=True, timeout=600)
+    out = subprocess.run(
+        cli(f"resume={run_dir}", f"hydra.run.dir={tmp_path / 'log'}"),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert [m["epoch"] for m in read_metrics(run_dir)] == [1, 2, 3]
 
@@ -127,8 +157,13 @@ def test_truncated_and_foreign_files(compose, tiny, tmp_path):
     torch.save({"weights": torch.zeros(2)}, foreign)
     with pytest.raises(CheckpointError, match="foreign.pt: not a vds_torchrl checkpoint"):
         load_checkpoint(foreign)
-    out = subprocess.run(cli(f"resume={broken}", f"hydra.run.dir={tmp_path / 'x'}"), capture_output=True, text=True,
-                         timeout=120, env=dict(os.environ, RL_WARNINGS="0"))
+    out = subprocess.run(
+        cli(f"resume={broken}", f"hydra.run.dir={tmp_path / 'x'}"),
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=dict(os.environ, RL_WARNINGS="0"),
+    )
     assert out.returncode == 2
     error_lines = [line for line in out.stderr.splitlines() if "error:" in line]
     assert len(error_lines) == 1 and "broken.pt" in error_lines[0]
@@ -137,9 +172,22 @@ def test_truncated_and_foreign_files(compose, tiny, tmp_path):
 
 
 def test_nan_stops_run_and_keeps_last_checkpoint(compose, tmp_path):
-    trainer = Trainer(compose(["env=maze_a", "logger=none", "algo.hidden=32", "algo.n_batches=2", "algo.batch_size=32",
-                               "trainer.n_cycles=2", "trainer.n_epochs=3", "trainer.n_test_rollouts=1",
-                               "trainer.progress_bar=false"]), tmp_path)
+    trainer = Trainer(
+        compose(
+            [
+                "env=maze_a",
+                "logger=none",
+                "algo.hidden=32",
+                "algo.n_batches=2",
+                "algo.batch_size=32",
+                "trainer.n_cycles=2",
+                "trainer.n_epochs=3",
+                "trainer.n_test_rollouts=1",
+                "trainer.progress_bar=false",
+            ]
+        ),
+        tmp_path,
+    )
     real_update = trainer.agent.update
 
     def poisoned(batch):

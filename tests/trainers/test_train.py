@@ -13,8 +13,14 @@ import torch
 from vds_torchrl.trainers.trainer import Trainer
 
 REQUIRED_METRICS = {
-    "epoch", "env_steps", "eval/success_rate", "train/success_rate", "train/loss_actor", "train/loss_critic",
-    "time/epoch_s", "time/env_steps_per_s",
+    "epoch",
+    "env_steps",
+    "eval/success_rate",
+    "train/success_rate",
+    "train/loss_actor",
+    "train/loss_critic",
+    "time/epoch_s",
+    "time/env_steps_per_s",
 }
 
 
@@ -23,7 +29,10 @@ def test_cli_smoke_run(tmp_path):
     env = dict(os.environ, RL_WARNINGS="0")
     out = subprocess.run(
         [sys.executable, "-m", "vds_torchrl.cli", "debug=smoke", "logger=csv", f"hydra.run.dir={run_dir}"],
-        capture_output=True, text=True, env=env, timeout=300,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert f"run folder {run_dir}" in out.stdout
@@ -40,7 +49,9 @@ def test_cli_smoke_run(tmp_path):
 def test_cli_bad_override_one_line(tmp_path):
     out = subprocess.run(
         [sys.executable, "-m", "vds_torchrl.cli", "algo.batch_sise=3", f"hydra.run.dir={tmp_path}"],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert out.returncode != 0
     assert "batch_sise" in out.stderr

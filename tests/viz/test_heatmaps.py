@@ -147,11 +147,12 @@ def test_uniform_curriculum(tmp_path):
     assert [p.name for p in paths] == ["goal_space_epoch0007.png"] and paths[0].is_file()
 
 
-def test_rendering_does_not_change_training(tmp_path):
+@pytest.mark.parametrize("env", ["maze_a", "fetch_reach"])  # fetch: the figure resets the training env
+def test_rendering_does_not_change_training(tmp_path, env):
     """Figures every epoch leave the run's metrics and goal streams exactly as without them."""
     runs = []
     for every in (0, 1):
-        cfg = compose([*TINY, "env=maze_a", "curriculum=vds", "trainer.n_epochs=2", f"viz.every={every}"])
+        cfg = compose([*TINY, f"env={env}", "curriculum=vds", "trainer.n_epochs=2", f"viz.every={every}", "viz.grid=9"])
         trainer = Trainer(cfg, tmp_path / str(every))
         history = trainer.train()
         timings = ("time/", "curriculum/proposal_ms")  # wall-clock numbers differ run to run anyway
@@ -181,7 +182,10 @@ def test_checkpoint_command_cli(maze_run, tmp_path):
         old.unlink()
     out = subprocess.run(
         [sys.executable, "-m", "vds_torchrl.viz.heatmaps", str(run_dir)],
-        capture_output=True, text=True, timeout=120, env=dict(os.environ, RL_WARNINGS="0"),
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=dict(os.environ, RL_WARNINGS="0"),
     )
     assert out.returncode == 0, out.stderr[-2000:]
     png = run_dir / "figures" / "goal_space_epoch0001.png"  # default --out: <run>/figures
@@ -227,9 +231,16 @@ class FakeRun:
         self.logged.append(payload)
 
 
-def test_log_images_to_wandb(maze_run, tmp_path):
+def small_png(path):
+    import matplotlib.image
+
+    matplotlib.image.imsave(path, np.linspace(0.0, 1.0, 64).reshape(8, 8))
+    return path
+
+
+def test_log_images_to_wandb(tmp_path):
     wandb = pytest.importorskip("wandb")
-    png = next((maze_run[1] / "figures").glob("*.png"))
+    png = small_png(tmp_path / "goal_space.png")
     writer = MetricsWriter(tmp_path, "none")
     writer.log_images({"goal_space": png}, step=123)  # no wandb run: nothing happens
     writer.wandb_run = FakeRun()
@@ -242,9 +253,9 @@ def test_log_images_to_wandb(maze_run, tmp_path):
     writer.wandb_run = None  # nothing to finish
 
 
-def test_log_images_never_raises(maze_run, tmp_path, caplog):
+def test_log_images_never_raises(tmp_path, caplog):
     pytest.importorskip("wandb")
-    png = next((maze_run[1] / "figures").glob("*.png"))
+    png = small_png(tmp_path / "goal_space.png")
     writer = MetricsWriter(tmp_path, "none")
     writer.wandb_run = FakeRun()
     with caplog.at_level(logging.WARNING):

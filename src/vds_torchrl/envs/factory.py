@@ -42,7 +42,9 @@ def make_env(
     if env_id in MAZE_IDS:
         from vds_torchrl.envs.maze import MazeEnv
 
-        env = MazeEnv(MAZE_IDS[env_id], num_envs=num_envs, max_episode_steps=max_episode_steps or 50, device=device, keys=keys)
+        env = MazeEnv(
+            MAZE_IDS[env_id], num_envs=num_envs, max_episode_steps=max_episode_steps or 50, device=device, keys=keys
+        )
     elif env_id in ROBOTICS_IDS:
         from vds_torchrl.envs.robotics import RoboticsGoalEnv
 

@@ -92,7 +92,10 @@ class RoboticsGoalEnv(EnvBase):
         )
         self.reward_spec = Unbounded((*b, 1), dtype=torch.float32, device=device)
         self.full_done_spec = Composite(
-            {key: Unbounded((*b, 1), dtype=torch.bool, device=device) for key in (keys.done, keys.terminated, keys.truncated)},
+            {
+                key: Unbounded((*b, 1), dtype=torch.bool, device=device)
+                for key in (keys.done, keys.terminated, keys.truncated)
+            },
             shape=b,
             device=device,
         )
@@ -110,7 +113,11 @@ class RoboticsGoalEnv(EnvBase):
     def _obs_td(self, obs: list[dict], success: np.ndarray) -> dict:
         k = self.keys
         out = {}
-        for key, name in ((k.observation, "observation"), (k.achieved_goal, "achieved_goal"), (k.desired_goal, "desired_goal")):
+        for key, name in (
+            (k.observation, "observation"),
+            (k.achieved_goal, "achieved_goal"),
+            (k.desired_goal, "desired_goal"),
+        ):
             out[key] = torch.from_numpy(np.stack([o[name] for o in obs]).astype(np.float32)).to(self.device)
         out[k.is_success] = torch.from_numpy(success.reshape(-1, 1)).to(self.device)
         return out
@@ -148,7 +155,9 @@ class RoboticsGoalEnv(EnvBase):
             else:  # partial reset: the others report where they are
                 o = sim._get_obs()
             obs.append(o)
-        success = np.array([bool(sim._is_success(o["achieved_goal"], o["desired_goal"])) for sim, o in zip(self._sims, obs)])
+        success = np.array(
+            [bool(sim._is_success(o["achieved_goal"], o["desired_goal"])) for sim, o in zip(self._sims, obs)]
+        )
         out = self._obs_td(obs, success)
         zeros = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
         out[k.done], out[k.terminated], out[k.truncated] = zeros, zeros.clone(), zeros.clone()

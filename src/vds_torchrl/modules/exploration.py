@@ -15,7 +15,9 @@ class EpsilonGaussianExploration(TensorDictModuleBase):
     with uniform random actions (``random_eps``) is this one module.
     """
 
-    def __init__(self, max_action: float, noise_eps: float = 0.2, random_eps: float = 0.3, keys: GoalKeys = DEFAULT_KEYS) -> None:
+    def __init__(
+        self, max_action: float, noise_eps: float = 0.2, random_eps: float = 0.3, keys: GoalKeys = DEFAULT_KEYS
+    ) -> None:
         super().__init__()
         self.max_action, self.noise_eps, self.random_eps, self.keys = max_action, noise_eps, random_eps, keys
         self.in_keys = [keys.action]

@@ -60,7 +60,13 @@ def make_normalizer_module(
 
 
 def make_actor(
-    obs_dim: int, goal_dim: int, action_dim: int, max_action: float, hidden: int = 256, layers: int = 3, keys: GoalKeys = DEFAULT_KEYS
+    obs_dim: int,
+    goal_dim: int,
+    action_dim: int,
+    max_action: float,
+    hidden: int = 256,
+    layers: int = 3,
+    keys: GoalKeys = DEFAULT_KEYS,
 ) -> TensorDictModule:
     """Deterministic policy on the normalised input."""
     net = DeterministicActorNet(obs_dim + goal_dim, action_dim, hidden, layers, max_action)
@@ -68,7 +74,13 @@ def make_actor(
 
 
 def make_critic(
-    obs_dim: int, goal_dim: int, action_dim: int, max_action: float, hidden: int = 256, layers: int = 3, keys: GoalKeys = DEFAULT_KEYS
+    obs_dim: int,
+    goal_dim: int,
+    action_dim: int,
+    max_action: float,
+    hidden: int = 256,
+    layers: int = 3,
+    keys: GoalKeys = DEFAULT_KEYS,
 ) -> TensorDictModule:
     """Q(s, a, g) on the normalised input and the scaled action."""
     net = QNet(obs_dim + goal_dim, action_dim, hidden, layers, max_action)

@@ -41,7 +41,9 @@ class RunningNormalizer(nn.Module):
 class ObsGoalNormalizer(nn.Module):
     """Maps ``(observation, goal)`` to the network input ``[norm(clip(o)), norm(clip(g))]``."""
 
-    def __init__(self, obs_dim: int, goal_dim: int, eps: float = 0.01, clip: float = 5.0, clip_obs: float = 200.0) -> None:
+    def __init__(
+        self, obs_dim: int, goal_dim: int, eps: float = 0.01, clip: float = 5.0, clip_obs: float = 200.0
+    ) -> None:
         super().__init__()
         self.clip_obs = clip_obs
         self.obs = RunningNormalizer(obs_dim, eps, clip)

@@ -16,7 +16,7 @@ and recomputing the reward with the env family's vectorised reward.
 from __future__ import annotations
 
 import torch
-from tensordict import TensorDict, TensorDictBase, is_tensor_collection
+from tensordict import MemoryMappedTensor, TensorDict, TensorDictBase, is_tensor_collection
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.data.replay_buffers.samplers import Sampler
 from torchrl.envs.transforms import Transform
@@ -182,7 +182,9 @@ class EpisodeReplayBuffer(ReplayBuffer):
     def n_transitions(self) -> int:
         return len(self) * self.episode_length
 
-    def sample_from(self, episode_ids: torch.Tensor, batch_size: int, relabel_probability: float | None = None) -> TensorDict:
+    def sample_from(
+        self, episode_ids: torch.Tensor, batch_size: int, relabel_probability: float | None = None
+    ) -> TensorDict:
         """HER transitions drawn from the given episode rows only (for normaliser updates)."""
         index = self._sampler.draw(episode_ids, batch_size)
         frames = self._gather(index)
@@ -207,8 +209,8 @@ class EpisodeReplayBuffer(ReplayBuffer):
         Same values as ``self._storage.get(index)`` for every key and frame the transform
         reads (so the same HER batch), but gathered straight from the storage's tensors:
         one flat row index and one ``index_select`` per key, only for the frames that
-        key needs. Any storage other than contiguous plain tensors (memmap, lists,
-        not yet initialised) goes through ``storage.get``.
+        key needs. Any storage other than contiguous plain or memory-mapped tensors
+        (lists, other tensor types, not yet initialised) goes through ``storage.get``.
         """
         data = getattr(self._storage, "_storage", None)
         episode, frame = index
@@ -218,15 +220,15 @@ class EpisodeReplayBuffer(ReplayBuffer):
         tensors = []
         for key, m in self._frames_read():
             v = data.get(key, None)
-            if type(v) is not torch.Tensor or not v.is_contiguous():
+            if not (type(v) is torch.Tensor or type(v) is MemoryMappedTensor) or not v.is_contiguous():
                 return self._storage.get(index)
             tensors.append((key, m, v))
         device = tensors[0][2].device
-        flat = (episode.to(device) * width + frame.to(device))  # [B, 3] rows of the [n_episodes * (T + 1)] view
+        flat = episode.to(device) * width + frame.to(device)  # [B, 3] rows of the [n_episodes * (T + 1)] view
         batch = flat.shape[0]
         out = TensorDict({}, batch_size=[batch], device=device)
         for key, m, v in tensors:
-            rows = v.view(-1, *v.shape[2:]).index_select(0, flat[:, :m].reshape(-1))
+            rows = v.view(-1, *v.shape[2:]).index_select(0, flat[:, :m].reshape(-1)).as_subclass(torch.Tensor)
             out.set(key, rows.view(batch, m, *v.shape[2:]))
         return out
 

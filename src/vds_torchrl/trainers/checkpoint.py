@@ -49,7 +49,9 @@ def resolve_checkpoint(target: str | Path) -> Path:
     target = Path(target)
     path = target / FILENAME if target.is_dir() else target
     if not path.is_file():
-        raise CheckpointError(f"{path}: no checkpoint there; pass a run folder that holds {FILENAME} or the file itself")
+        raise CheckpointError(
+            f"{path}: no checkpoint there; pass a run folder that holds {FILENAME} or the file itself"
+        )
     return path
 
 
@@ -64,7 +66,9 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
             f"{str(err).splitlines()[0][:160]}); only load checkpoints you trust with torch.load directly"
         ) from None
     except (EOFError, RuntimeError, zipfile.BadZipFile, ValueError, OSError) as err:
-        raise CheckpointError(f"{path}: truncated or not a torch checkpoint ({type(err).__name__}: {str(err)[:160]})") from None
+        raise CheckpointError(
+            f"{path}: truncated or not a torch checkpoint ({type(err).__name__}: {str(err)[:160]})"
+        ) from None
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not a vds_torchrl checkpoint (expected format {FORMAT!r})")
     return state
@@ -77,10 +81,18 @@ def rng_state() -> dict[str, Any]:
     py_version, py_internal, py_gauss = random.getstate()
     return {
         "torch": torch.get_rng_state(),
-        "numpy": {"keys": torch.from_numpy(np_keys.astype(np.int64)), "pos": int(np_pos),
-                  "has_gauss": int(np_has_gauss), "gauss": float(np_gauss), "name": np_name},
-        "python": {"version": int(py_version), "internal": torch.tensor(py_internal, dtype=torch.int64),
-                   "gauss": py_gauss if py_gauss is None else float(py_gauss)},
+        "numpy": {
+            "keys": torch.from_numpy(np_keys.astype(np.int64)),
+            "pos": int(np_pos),
+            "has_gauss": int(np_has_gauss),
+            "gauss": float(np_gauss),
+            "name": np_name,
+        },
+        "python": {
+            "version": int(py_version),
+            "internal": torch.tensor(py_internal, dtype=torch.int64),
+            "gauss": py_gauss if py_gauss is None else float(py_gauss),
+        },
     }
 
 

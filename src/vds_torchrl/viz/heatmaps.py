@@ -65,6 +65,9 @@ log = logging.getLogger(__name__)
 FIGURE_NAME = "goal_space_epoch{epoch:04d}.png"
 RECENT_GOALS = 50  # the paper's "most recent 50 training goals"
 WALL_COLOR = "#3b3b3b"
+# free area without a grid sample (a pixel whose centre is in a wall but which overlaps a free cell)
+UNSAMPLED_COLOR = "#e0e0e0"
+LEGEND = dict(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=7.5, frameon=False)
 DPI = 130
 
 
@@ -127,7 +130,9 @@ def _ensemble(trainer):
 
 
 @torch.no_grad()
-def goal_values(trainer, observation: torch.Tensor, goals: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None, str]:
+def goal_values(
+    trainer, observation: torch.Tensor, goals: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor | None, str]:
     """``(q [G], std [G] or None, label)`` of ``Q(s0, pi(s0, g), g)`` for one state ``observation [obs_dim]``.
 
     With a value ensemble (VDS): mean and population std over the members, computed by the
@@ -196,8 +201,11 @@ def policy_success(trainer, goals: torch.Tensor) -> torch.Tensor:
     from vds_torchrl.envs.maze import MazeEnv
 
     env = MazeEnv(
-        trainer.base_env.maze_name, num_envs=goals.shape[0], max_episode_steps=trainer.T,
-        device=trainer.device, keys=trainer.keys,
+        trainer.base_env.maze_name,
+        num_envs=goals.shape[0],
+        max_episode_steps=trainer.T,
+        device=trainer.device,
+        keys=trainer.keys,
     )
     td = env.reset()
     td.set(trainer.keys.desired_goal, goals.to(env.device, torch.float32))
@@ -315,7 +323,7 @@ def _figure(width: float, height: float):
 def _cmap(name: str):
     import matplotlib
 
-    # masked (wall) goals are transparent; the wall-coloured axes background shows through
+    # masked (wall) goals are transparent: the axes background shows through, and the walls are drawn on top
     return matplotlib.colormaps[name].with_extremes(bad=(0.0, 0.0, 0.0, 0.0))
 
 
@@ -329,23 +337,57 @@ def _p_max(p: np.ndarray) -> float:
     return max(float(np.nanmax(p)), 2.0 / max(n, 1))
 
 
-def _maze_panel(fig, ax, maps: MazeGoalMaps, values: np.ndarray, cmap: str, title: str, vmin=None, vmax=None,
-                dots: bool = False, cbar_label: str = "") -> None:
+def _maze_panel(
+    fig,
+    ax,
+    maps: MazeGoalMaps,
+    values: np.ndarray,
+    cmap: str,
+    title: str,
+    vmin=None,
+    vmax=None,
+    dots: bool = False,
+    cbar_label: str = "",
+) -> None:
     from matplotlib.colors import to_rgba
 
     extent = (-1.0, 1.0, 1.0, -1.0)  # columns (x[1]) left to right, rows (x[0]) top to bottom
-    ax.set_facecolor(WALL_COLOR)
-    im = ax.imshow(np.ma.masked_invalid(values), cmap=_cmap(cmap), vmin=vmin, vmax=vmax, extent=extent,
-                   interpolation="nearest", origin="upper")
+    ax.set_facecolor(UNSAMPLED_COLOR)
+    im = ax.imshow(
+        np.ma.masked_invalid(values),
+        cmap=_cmap(cmap),
+        vmin=vmin,
+        vmax=vmax,
+        extent=extent,
+        interpolation="nearest",
+        origin="upper",
+    )
     # walls at the maze's own 13 x 13 resolution on top, so their edges are exact whatever the grid
     walls = np.zeros((*maps.layout.shape, 4))
     walls[maps.layout] = to_rgba(WALL_COLOR)
     ax.imshow(walls, extent=extent, interpolation="nearest", origin="upper")
     if dots and len(maps.recent_goals):
-        ax.scatter(maps.recent_goals[:, 1], maps.recent_goals[:, 0], s=16, c="red", edgecolors="white",
-                   linewidths=0.5, zorder=3, label=f"last {len(maps.recent_goals)} training goals")
-    ax.scatter([maps.start[1]], [maps.start[0]], s=170, marker="*", c="gold", edgecolors="black", linewidths=0.8,
-               zorder=4, label="start")
+        ax.scatter(
+            maps.recent_goals[:, 1],
+            maps.recent_goals[:, 0],
+            s=16,
+            c="red",
+            edgecolors="white",
+            linewidths=0.5,
+            zorder=3,
+            label=f"last {len(maps.recent_goals)} training goals",
+        )
+    ax.scatter(
+        [maps.start[1]],
+        [maps.start[0]],
+        s=170,
+        marker="*",
+        c="gold",
+        edgecolors="black",
+        linewidths=0.8,
+        zorder=4,
+        label="start",
+    )
     ax.set_xlim(-1, 1)
     ax.set_ylim(1, -1)
     ax.set_aspect("equal")
@@ -364,12 +406,31 @@ def plot_maze_maps(maps: MazeGoalMaps, path: Path, title: str = "") -> Path:
     fig = _figure(15.0, 4.9)
     axes = fig.subplots(1, 3)
     success_rate = float(np.nanmean(maps.success))
-    _maze_panel(fig, axes[0], maps, maps.success, "Greens", f"(i) success of the policy per goal (mean {success_rate:.2f})",
-                vmin=0.0, vmax=1.0, cbar_label="last-step success")
+    _maze_panel(
+        fig,
+        axes[0],
+        maps,
+        maps.success,
+        "Greens",
+        f"(i) success of the policy per goal (mean {success_rate:.2f})",
+        vmin=0.0,
+        vmax=1.0,
+        cbar_label="last-step success",
+    )
     _maze_panel(fig, axes[1], maps, maps.q, "viridis", f"(ii) {maps.q_label}", cbar_label="Q(s0, π(s0, g), g)")
-    _maze_panel(fig, axes[2], maps, maps.probability, "Blues", f"(iii) {maps.distribution_label}", vmin=0.0,
-                vmax=_p_max(maps.probability), dots=True, cbar_label="p(g) over the grid goals (sums to 1)")
-    axes[2].legend(loc="lower right", fontsize=7, framealpha=0.85)
+    _maze_panel(
+        fig,
+        axes[2],
+        maps,
+        maps.probability,
+        "Blues",
+        f"(iii) {maps.distribution_label}",
+        vmin=0.0,
+        vmax=_p_max(maps.probability),
+        dots=True,
+        cbar_label="p(g) over the grid goals (sums to 1)",
+    )
+    axes[2].legend(**LEGEND)
     if title:
         fig.suptitle(title, fontsize=11)
     fig.tight_layout()
@@ -389,13 +450,38 @@ def plot_fetch_maps(maps: FetchGoalMaps, path: Path, title: str = "") -> Path:
     ):
         order = np.argsort(values, kind="stable")  # highest values drawn last, on top
         is_p = values is maps.probability
-        sc = ax.scatter(xy[order, 0], xy[order, 1], c=values[order], cmap=cmap, s=14, edgecolors="none",
-                        vmin=0.0 if is_p else None, vmax=_p_max(values) if is_p else None)
+        sc = ax.scatter(
+            xy[order, 0],
+            xy[order, 1],
+            c=values[order],
+            cmap=cmap,
+            s=14,
+            edgecolors="none",
+            vmin=0.0 if is_p else None,
+            vmax=_p_max(values) if is_p else None,
+        )
         if ax is axes[1] and len(maps.recent_goals):
-            ax.scatter(maps.recent_goals[:, 0], maps.recent_goals[:, 1], s=18, c="red", edgecolors="white",
-                       linewidths=0.5, zorder=3, label=f"last {len(maps.recent_goals)} training goals")
-        ax.scatter([maps.start[0]], [maps.start[1]], s=170, marker="*", c="gold", edgecolors="black",
-                   linewidths=0.8, zorder=4, label="achieved goal at s0")
+            ax.scatter(
+                maps.recent_goals[:, 0],
+                maps.recent_goals[:, 1],
+                s=18,
+                c="red",
+                edgecolors="white",
+                linewidths=0.5,
+                zorder=3,
+                label=f"last {len(maps.recent_goals)} training goals",
+            )
+        ax.scatter(
+            [maps.start[0]],
+            [maps.start[1]],
+            s=170,
+            marker="*",
+            c="gold",
+            edgecolors="black",
+            linewidths=0.8,
+            zorder=4,
+            label="achieved goal at s0",
+        )
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(panel, fontsize=9.5)
         ax.set_xlabel("goal x (m, table plane)", fontsize=8)
@@ -405,7 +491,7 @@ def plot_fetch_maps(maps: FetchGoalMaps, path: Path, title: str = "") -> Path:
         cbar = fig.colorbar(sc, ax=ax, fraction=0.046, pad=0.03)
         cbar.ax.tick_params(labelsize=7)
         cbar.set_label(label, fontsize=8)
-    axes[1].legend(loc="lower right", fontsize=7, framealpha=0.85)
+    axes[1].legend(**LEGEND)
     if title:
         fig.suptitle(title, fontsize=11)
     fig.tight_layout()
@@ -427,8 +513,7 @@ def render_goal_figures(trainer, out_dir: str | Path, epoch: int, grid: int = 41
 
     env, cfg = trainer.base_env, trainer.cfg
     path = Path(out_dir) / FIGURE_NAME.format(epoch=epoch)
-    title = (f"{cfg.env.name} · curriculum {trainer.curriculum.name} · epoch {epoch} · "
-             f"{trainer.env_steps:,} env steps")
+    title = f"{cfg.env.name} · curriculum {trainer.curriculum.name} · epoch {epoch} · {trainer.env_steps:,} env steps"
     if isinstance(env, MazeEnv):
         return [plot_maze_maps(maze_goal_maps(trainer, grid), path, title)]
     if is_fetch(env):
