@@ -395,9 +395,8 @@ class Trainer:
 
         paths = render_goal_figures(self, self.run_dir / "figures", self.epoch, grid=self.cfg.viz.grid)
         if paths and self.writer is not None:
-            self.writer.log_images(
-                {"goal_space": p for p in paths}, step=self.env_steps
-            )  # one key: a wandb step slider
+            # one wandb key for every epoch, so wandb shows a step slider
+            self.writer.log_images({"goal_space": paths[-1]}, step=self.env_steps)
         return paths
 
     def _on_signal(self, signum, frame) -> None:
