@@ -1,0 +1,75 @@
+"""Checkpoint size and write time with a full 1e6-transition FetchPush replay buffer.
+
+Writes ``benchmarks/results/checkpoint.json`` with ``size_mb`` and ``write_s`` (plus the
+load time and the raw size of the stored replay tensors, the floor any format must pay).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="2e5 transitions instead of 1e6")
+    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "checkpoint.json"))
+    args = parser.parse_args()
+    os.environ.setdefault("RL_WARNINGS", "0")
+    from conftest import compose_config
+
+    from vds_torchrl.trainers.checkpoint import load_checkpoint
+    from vds_torchrl.trainers.trainer import Trainer
+
+    n_transitions = 200_000 if args.quick else 1_000_000
+    cfg = compose_config(["env=fetch_push", "logger=none", f"algo.buffer_size={n_transitions}"])
+    with tempfile.TemporaryDirectory() as tmp:
+        trainer = Trainer(cfg, tmp)
+        T, n_episodes = trainer.T, n_transitions // trainer.T
+        episodes = TensorDict(
+            {
+                "observation": torch.randn(n_episodes, T + 1, 25),
+                "achieved_goal": torch.randn(n_episodes, T + 1, 3),
+                "desired_goal": torch.randn(n_episodes, T + 1, 3),
+                "action": torch.rand(n_episodes, T + 1, 4),
+                "is_success": torch.zeros(n_episodes, T + 1, 1, dtype=torch.bool),
+            },
+            batch_size=[n_episodes, T + 1],
+        )
+        trainer.replay.extend(episodes)
+        raw_mb = sum(v.numel() * v.element_size() for v in trainer.replay._storage._storage.values(True, True)) / 2**20
+        t0 = time.perf_counter()
+        path = trainer.save_checkpoint()
+        write_s = time.perf_counter() - t0
+        size_mb = path.stat().st_size / 2**20
+        t0 = time.perf_counter()
+        load_checkpoint(path)
+        load_s = time.perf_counter() - t0
+    result = {
+        "size_mb": size_mb,
+        "write_s": write_s,
+        "load_s": load_s,
+        "replay_raw_mb": raw_mb,
+        "size_over_raw": size_mb / raw_mb,
+        "n_transitions": n_transitions,
+        "quick": args.quick,
+    }
+    print(f"checkpoint with {n_transitions:.0e} transitions: {size_mb:.1f} MB ({result['size_over_raw']:.2f}x the raw "
+          f"replay tensors), written in {write_s:.2f} s, loaded in {load_s:.2f} s")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
