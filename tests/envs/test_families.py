@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 
+from vds_torchrl.envs.factory import ROBOTICS_IDS  # noqa: E402
 from vds_torchrl.envs.families import (
     DistanceThresholdFamily,
     GoalFamily,
@@ -21,21 +22,7 @@ from vds_torchrl.envs.families import (
 
 gymnasium.register_envs(gymnasium_robotics)
 
-ENV_IDS = [
-    "FetchReach-v4",
-    "FetchPush-v4",
-    "FetchPickAndPlace-v4",
-    "FetchSlide-v4",
-    "HandReach-v3",
-    "HandManipulateBlock-v1",
-    "HandManipulateBlockRotateParallel-v1",
-    "HandManipulateBlockRotateXYZ-v1",
-    "HandManipulateBlockRotateZ-v1",
-    "HandManipulateEgg-v1",
-    "HandManipulateEggRotate-v1",
-    "HandManipulatePen-v1",
-    "HandManipulatePenRotate-v1",
-]
+ENV_IDS = list(ROBOTICS_IDS)
 N_SAMPLES = 2048
 N_RESETS = 4
 

@@ -366,28 +366,8 @@ def _maze_panel(
     walls = np.zeros((*maps.layout.shape, 4))
     walls[maps.layout] = to_rgba(WALL_COLOR)
     ax.imshow(walls, extent=extent, interpolation="nearest", origin="upper")
-    if dots and len(maps.recent_goals):
-        ax.scatter(
-            maps.recent_goals[:, 1],
-            maps.recent_goals[:, 0],
-            s=16,
-            c="red",
-            edgecolors="white",
-            linewidths=0.5,
-            zorder=3,
-            label=f"last {len(maps.recent_goals)} training goals",
-        )
-    ax.scatter(
-        [maps.start[1]],
-        [maps.start[0]],
-        s=170,
-        marker="*",
-        c="gold",
-        edgecolors="black",
-        linewidths=0.8,
-        zorder=4,
-        label="start",
-    )
+    # the maze is drawn with x[0] (row) downwards and x[1] (column) to the right
+    _draw_goal_markers(ax, maps.recent_goals[:, [1, 0]] if dots else None, (maps.start[1], maps.start[0]), "start")
     ax.set_xlim(-1, 1)
     ax.set_ylim(1, -1)
     ax.set_aspect("equal")
@@ -460,28 +440,8 @@ def plot_fetch_maps(maps: FetchGoalMaps, path: Path, title: str = "") -> Path:
             vmin=0.0 if is_p else None,
             vmax=_p_max(values) if is_p else None,
         )
-        if ax is axes[1] and len(maps.recent_goals):
-            ax.scatter(
-                maps.recent_goals[:, 0],
-                maps.recent_goals[:, 1],
-                s=18,
-                c="red",
-                edgecolors="white",
-                linewidths=0.5,
-                zorder=3,
-                label=f"last {len(maps.recent_goals)} training goals",
-            )
-        ax.scatter(
-            [maps.start[0]],
-            [maps.start[1]],
-            s=170,
-            marker="*",
-            c="gold",
-            edgecolors="black",
-            linewidths=0.8,
-            zorder=4,
-            label="achieved goal at s0",
-        )
+        recent = maps.recent_goals[:, :2] if ax is axes[1] else None
+        _draw_goal_markers(ax, recent, (maps.start[0], maps.start[1]), "achieved goal at s0")
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(panel, fontsize=9.5)
         ax.set_xlabel("goal x (m, table plane)", fontsize=8)
@@ -554,6 +514,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", type=int, default=None, help="grid points per axis (default: the run's viz.grid, else 41)")
     p.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
     return p
+
+
+def _draw_goal_markers(ax, recent_xy, start_xy, start_label: str) -> None:
+    """Recent training goals as red dots (when given) and the start as a gold star."""
+    if recent_xy is not None and len(recent_xy):
+        ax.scatter(
+            recent_xy[:, 0],
+            recent_xy[:, 1],
+            s=16,
+            c="red",
+            edgecolors="white",
+            linewidths=0.5,
+            zorder=3,
+            label=f"last {len(recent_xy)} training goals",
+        )
+    ax.scatter(
+        [start_xy[0]],
+        [start_xy[1]],
+        s=170,
+        marker="*",
+        c="gold",
+        edgecolors="black",
+        linewidths=0.8,
+        zorder=4,
+        label=start_label,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
