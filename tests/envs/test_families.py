@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from vds_torchrl.envs.factory import ROBOTICS_IDS  # noqa: E402
+from vds_torchrl.envs.factory import ROBOTICS_IDS
 from vds_torchrl.envs.families import (
     DistanceThresholdFamily,
     GoalFamily,
