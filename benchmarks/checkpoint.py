@@ -28,7 +28,6 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("RL_WARNINGS", "0")
     from conftest import compose_config
-
     from vds_torchrl.trainers.checkpoint import load_checkpoint
     from vds_torchrl.trainers.trainer import Trainer
 
@@ -65,8 +64,10 @@ def main() -> None:
         "n_transitions": n_transitions,
         "quick": args.quick,
     }
-    print(f"checkpoint with {n_transitions:.0e} transitions: {size_mb:.1f} MB ({result['size_over_raw']:.2f}x the raw "
-          f"replay tensors), written in {write_s:.2f} s, loaded in {load_s:.2f} s")
+    print(
+        f"checkpoint with {n_transitions:.0e} transitions: {size_mb:.1f} MB ({result['size_over_raw']:.2f}x the raw "
+        f"replay tensors), written in {write_s:.2f} s, loaded in {load_s:.2f} s"
+    )
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2))
 
