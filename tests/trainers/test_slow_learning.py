@@ -21,3 +21,34 @@ def test_maze_a_her_learns(compose, tmp_path):
     cfg = compose(["env=maze_a", "logger=none", "trainer.n_epochs=20", "trainer.progress_bar=false"])
     history = Trainer(cfg, tmp_path).train()
     assert max(h["eval/success_rate"] for h in history) >= 0.5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fetch_push_vds_her_curve(compose, tmp_path, seed):
+    """VDS+HER on FetchPush for the same 250k steps as the HER curve; prints the curve for the issue note."""
+    cfg = compose(["env=fetch_push", "curriculum=vds", "logger=csv", "trainer.progress_bar=false", f"seed={seed}"])
+    history = Trainer(cfg, tmp_path).train()
+    print([(h["env_steps"], h["eval/success_rate"]) for h in history])
+    assert history[-1]["env_steps"] == 250_000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("maze", ["maze_a", "maze_b"])
+@pytest.mark.parametrize("curriculum", ["vds", "uniform"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_maze_curves_with_heatmaps(compose, tmp_path, maze, curriculum, seed):
+    """Issue 4's learning check: success vs env steps and the goal-space figures every 5 epochs."""
+    cfg = compose(
+        [
+            f"env={maze}",
+            f"curriculum={curriculum}",
+            f"seed={seed}",
+            "logger=csv",
+            "viz.every=5",
+            "trainer.progress_bar=false",
+        ]
+    )
+    history = Trainer(cfg, tmp_path).train()
+    print([(h["env_steps"], h["eval/success_rate"]) for h in history])
+    assert list((tmp_path / "figures").glob("goal_space_epoch*.png"))
