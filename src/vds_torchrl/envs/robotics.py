@@ -27,6 +27,12 @@ _registered = False
 def _register_robotics() -> None:
     global _registered
     if not _registered:
+        try:  # its import-time notice concerns only the Adroit envs, which this project does not use
+            from farama_notifications import notifications
+
+            notifications.pop("gymnasium_robotics", None)
+        except ImportError:
+            pass
         import gymnasium_robotics
 
         gym.register_envs(gymnasium_robotics)
