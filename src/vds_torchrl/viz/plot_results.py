@@ -423,7 +423,8 @@ def plot_curves(
     nrows = math.ceil(len(envs) / ncols)
     legend_h = 0.45  # inches kept free under the panels for the shared legend
     height = 3.1 * nrows + legend_h
-    fig, axes = plt.subplots(nrows, ncols, figsize=(4.0 * ncols, height), squeeze=False)
+    # at least 6.5 inches wide so the title fits when there are only one or two panels
+    fig, axes = plt.subplots(nrows, ncols, figsize=(max(6.5, 4.0 * ncols), height), squeeze=False)
     extra_colors = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"] * 10)
     colors: dict[str, str] = {}
     handles: dict[str, object] = {}
