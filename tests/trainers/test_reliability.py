@@ -225,3 +225,18 @@ def test_replay_over_budget_is_memory_mapped(compose, tiny, tmp_path):
     assert isinstance(trainer.replay._storage, LazyMemmapStorage)
     trainer.train()
     assert (tmp_path / "replay_memmap").exists()
+
+
+def test_resume_continues_the_same_wandb_run(compose, tiny, tmp_path):
+    overrides = [*tiny, "env=maze_a", "logger=wandb", "logger.mode=offline"]
+    first = Trainer(compose(overrides), tmp_path)
+    first.train()
+    run_id = first.wandb_run_id
+    assert run_id and load_checkpoint(tmp_path / "checkpoint.pt")["wandb_run_id"] == run_id
+    again = Trainer(compose([*overrides, "trainer.n_epochs=2"]), tmp_path)
+    again.resume_from(tmp_path)
+    again.train()
+    assert again.wandb_run_id == run_id
+    # each session leaves an offline folder named after the run id: both carry the same id
+    folders = sorted(p.name for p in tmp_path.rglob("offline-run-*") if p.is_dir())
+    assert len(folders) == 2 and all(name.endswith(run_id) for name in folders), folders
