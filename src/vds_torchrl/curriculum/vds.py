@@ -351,7 +351,7 @@ def make_vds_curriculum(
     settings, ``algo.polyak`` and ``algo.clip_return``. Raises the trainer's ``ConfigError``
     (a ``ValueError``) with a one-line fix for invalid settings.
     """
-    from vds_torchrl.trainers.trainer import ConfigError  # lazy: the trainer imports the curricula
+    from vds_torchrl.errors import ConfigError
 
     c, a = cfg.curriculum, cfg.algo
     if c.ensemble_size < 2:

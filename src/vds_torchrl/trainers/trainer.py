@@ -22,6 +22,7 @@ from torchrl.objectives import SoftUpdate
 
 from vds_torchrl.curriculum import Curriculum
 from vds_torchrl.envs.factory import SUPPORTED_IDS, make_env
+from vds_torchrl.errors import ConfigError
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.exploration import EpsilonGaussianExploration
 from vds_torchrl.modules.networks import make_actor, make_critic, make_normalizer_module, make_policy
@@ -39,10 +40,6 @@ from vds_torchrl.trainers.checkpoint import (
 from vds_torchrl.trainers.metrics import MetricsWriter
 
 log = logging.getLogger(__name__)
-
-
-class ConfigError(ValueError):
-    """A configuration that cannot run; the message names the fix."""
 
 
 def resolve_device(name: str) -> torch.device:
