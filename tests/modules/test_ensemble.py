@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from vds_torchrl.modules.ensemble import EnsembleQFunction, StackedRunningNormalizer
+from vds_torchrl.modules.ensemble import EnsembleQFunction
 from vds_torchrl.modules.networks import QNet
 from vds_torchrl.modules.normalizer import RunningNormalizer
 
@@ -116,7 +116,7 @@ def test_member_normalizers_are_independent() -> None:
 
 
 def test_stacked_normalizer_eps_and_clip() -> None:
-    n = StackedRunningNormalizer(2, 1, eps=0.5, clip=1.0)
+    n = RunningNormalizer(1, eps=0.5, clip=1.0, num_members=2)
     n.update(torch.ones(2, 10, 1))  # zero variance -> std floored at eps
     torch.testing.assert_close(n.std, torch.full((2, 1), 0.5))
     out = n(torch.tensor([[100.0]]))

@@ -21,74 +21,7 @@ from tensordict import TensorDict, TensorDictParams
 from torch import nn
 
 from vds_torchrl.modules.networks import QNet
-
-
-class StackedRunningNormalizer(nn.Module):
-    """K independent running mean/std normalisers of one feature vector, stats stacked ``[K, size]``.
-
-    Same arithmetic as :class:`~vds_torchrl.modules.normalizer.RunningNormalizer` (float64
-    sums, ``std = sqrt(max(var, eps^2))``, output clipped to ``+-clip``), applied to all
-    members at once by broadcasting over the member dimension.
-    """
-
-    def __init__(self, num_members: int, size: int, eps: float = 0.01, clip: float = 5.0) -> None:
-        super().__init__()
-        self.num_members, self.eps, self.clip = num_members, eps, clip
-        self.register_buffer("sum", torch.zeros(num_members, size, dtype=torch.float64))
-        self.register_buffer("sumsq", torch.zeros(num_members, size, dtype=torch.float64))
-        self.register_buffer("count", torch.zeros(num_members, dtype=torch.float64))
-        self.register_buffer("mean", torch.zeros(num_members, size))
-        self.register_buffer("std", torch.ones(num_members, size))
-
-    @torch.no_grad()
-    def update(self, x: torch.Tensor) -> None:
-        """Accumulate per-member batches ``x[K, ..., size]`` (member ``e`` only sees ``x[e]``)."""
-        if x.shape[0] != self.num_members:
-            raise ValueError(f"expected a leading member dim of {self.num_members}, got shape {tuple(x.shape)}")
-        x = x.reshape(self.num_members, -1, x.shape[-1]).to(torch.float64)
-        self.sum += x.sum(1)
-        self.sumsq += x.pow(2).sum(1)
-        self.count += x.shape[1]
-        count = self.count.clamp_min(1.0).unsqueeze(-1)
-        mean = self.sum / count
-        var = (self.sumsq / count - mean.pow(2)).clamp_min(self.eps**2)
-        self.mean.copy_(mean)
-        self.std.copy_(var.sqrt())
-
-    def forward(self, x: torch.Tensor, per_member: bool = False) -> torch.Tensor:
-        """Normalise ``x[*batch, size]`` (shared) or ``x[K, *batch, size]`` (per member) -> ``[K, *batch, size]``."""
-        batch_ndim = x.ndim - 1 - int(per_member)
-        view = (self.num_members,) + (1,) * batch_ndim + (x.shape[-1],)
-        return ((x - self.mean.view(view)) / self.std.view(view)).clamp(-self.clip, self.clip)
-
-
-class EnsembleObsGoalNormalizer(nn.Module):
-    """Per-member ``[norm_e(clip(o)), norm_e(clip(g))]``, the ensemble's version of ``ObsGoalNormalizer``."""
-
-    def __init__(
-        self,
-        num_members: int,
-        obs_dim: int,
-        goal_dim: int,
-        eps: float = 0.01,
-        clip: float = 5.0,
-        clip_obs: float = 200.0,
-    ) -> None:
-        super().__init__()
-        self.clip_obs = clip_obs
-        self.obs = StackedRunningNormalizer(num_members, obs_dim, eps, clip)
-        self.goal = StackedRunningNormalizer(num_members, goal_dim, eps, clip)
-
-    @torch.no_grad()
-    def update(self, observation: torch.Tensor, goal: torch.Tensor) -> None:
-        """Per-member batches ``observation[K, ..., obs_dim]`` and ``goal[K, ..., goal_dim]``."""
-        self.obs.update(observation.clamp(-self.clip_obs, self.clip_obs))
-        self.goal.update(goal.clamp(-self.clip_obs, self.clip_obs))
-
-    def forward(self, observation: torch.Tensor, goal: torch.Tensor, per_member: bool = False) -> torch.Tensor:
-        o = self.obs(observation.clamp(-self.clip_obs, self.clip_obs), per_member)
-        g = self.goal(goal.clamp(-self.clip_obs, self.clip_obs), per_member)
-        return torch.cat([o, g], dim=-1)
+from vds_torchrl.modules.normalizer import ObsGoalNormalizer
 
 
 class EnsembleQFunction(nn.Module):
@@ -135,7 +68,7 @@ class EnsembleQFunction(nn.Module):
         # parameter-free template that vmap fills with one member's slice; kept out of
         # _modules so it is neither saved nor moved (its "meta" tensors are always replaced)
         self.__dict__["_template"] = copy.deepcopy(members[0]).to("meta")
-        self.normalizer = EnsembleObsGoalNormalizer(num_members, obs_dim, goal_dim, eps, clip, clip_obs)
+        self.normalizer = ObsGoalNormalizer(obs_dim, goal_dim, eps, clip, clip_obs, num_members=num_members)
 
     def _member_forward(self, params: TensorDict, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         with params.to_module(self._template):
