@@ -411,12 +411,7 @@ def plot_maze_maps(maps: MazeGoalMaps, path: Path, title: str = "") -> Path:
         cbar_label="p(g) over the grid goals (sums to 1)",
     )
     axes[2].legend(**LEGEND)
-    if title:
-        fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
-    return path
+    return _save(fig, path, title)
 
 
 def plot_fetch_maps(maps: FetchGoalMaps, path: Path, title: str = "") -> Path:
@@ -452,12 +447,7 @@ def plot_fetch_maps(maps: FetchGoalMaps, path: Path, title: str = "") -> Path:
         cbar.ax.tick_params(labelsize=7)
         cbar.set_label(label, fontsize=8)
     axes[1].legend(**LEGEND)
-    if title:
-        fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
-    return path
+    return _save(fig, path, title)
 
 
 # ---------------------------------------------------------------------------- entry points
@@ -514,6 +504,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", type=int, default=None, help="grid points per axis (default: the run's viz.grid, else 41)")
     p.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
     return p
+
+
+def _save(fig, path: Path, title: str) -> Path:
+    """Title, lay out and write a figure as PNG (creating its folder)."""
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI)
+    return path
 
 
 def _draw_goal_markers(ax, recent_xy, start_xy, start_label: str) -> None:
