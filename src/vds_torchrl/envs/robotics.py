@@ -106,6 +106,9 @@ class RoboticsGoalEnv(EnvBase):
             device=device,
         )
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
+        # curricula draw candidate goals from their own stream (set_seed reseeds it); a per-instance
+        # generator, so two unseeded envs never share one
+        self._candidate_rng = np.random.default_rng()
 
     @property
     def num_envs(self) -> int:
@@ -175,8 +178,6 @@ class RoboticsGoalEnv(EnvBase):
             sim.reset(seed=None if seed is None else int(seed) + i)
         self._candidate_rng = np.random.default_rng(None if seed is None else int(seed) + 7_919)
 
-    _candidate_rng: np.random.Generator = np.random.default_rng()
-
     def sample_goal_candidates(self, n: int) -> torch.Tensor:
         """``[num_envs, n, goal_dim]`` goals from each env's own goal distribution at its current state.
 
@@ -209,7 +210,6 @@ class RoboticsGoalEnv(EnvBase):
     def set_rng_state(self, state: dict) -> None:
         for sim, sim_state in zip(self._sims, state["sims"], strict=True):
             sim.np_random.bit_generator.state = sim_state
-        self._candidate_rng = np.random.default_rng()
         self._candidate_rng.bit_generator.state = state["candidates"]
 
     def close(self, *, raise_if_closed: bool = True) -> None:
