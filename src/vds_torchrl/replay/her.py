@@ -96,12 +96,16 @@ class HindsightRelabel(Transform):
         self.family, self.relabel_probability, self.keys, self.generator = family, relabel_probability, keys, generator
 
     def forward(self, frames: TensorDictBase) -> TensorDictBase:
+        return self.relabel(frames, self.relabel_probability)
+
+    def relabel(self, frames: TensorDictBase, relabel_probability: float) -> TensorDictBase:
+        """The transitions of ``frames`` with a given relabel probability (``forward`` uses the configured one)."""
         k = self.keys
         obs = frames.get(k.observation)
         ag = frames.get(k.achieved_goal)
         goal = frames.get(k.desired_goal)[:, CURRENT]
         batch = obs.shape[0]
-        relabel = torch.rand(batch, generator=self.generator, device=obs.device) < self.relabel_probability
+        relabel = torch.rand(batch, generator=self.generator, device=obs.device) < relabel_probability
         goal = torch.where(relabel.unsqueeze(-1), ag[:, FUTURE], goal)
         next_ag = ag[:, NEXT]
         reward = self.family.reward(next_ag, goal).unsqueeze(-1)
@@ -188,14 +192,8 @@ class EpisodeReplayBuffer(ReplayBuffer):
         """HER transitions drawn from the given episode rows only (for normaliser updates)."""
         index = self._sampler.draw(episode_ids, batch_size)
         frames = self._gather(index)
-        relabel = self.relabel
-        if relabel_probability is None:
-            return relabel(frames)
-        old, relabel.relabel_probability = relabel.relabel_probability, relabel_probability
-        try:
-            return relabel(frames)
-        finally:
-            relabel.relabel_probability = old
+        her = self.relabel
+        return her.relabel(frames, her.relabel_probability if relabel_probability is None else relabel_probability)
 
     # ------------------------------------------------------------------ fast gather
     def _frames_read(self) -> tuple[tuple, ...]:
