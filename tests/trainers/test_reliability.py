@@ -5,6 +5,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -237,6 +238,8 @@ def test_resume_continues_the_same_wandb_run(compose, tiny, tmp_path):
     again.resume_from(tmp_path)
     again.train()
     assert again.wandb_run_id == run_id
-    # each session leaves an offline folder named after the run id: both carry the same id
+    # each session leaves an offline folder named after the run id (wandb appends "-1" when
+    # both sessions start within the same second): both carry the same id
     folders = sorted(p.name for p in tmp_path.rglob("offline-run-*") if p.is_dir())
-    assert len(folders) == 2 and all(name.endswith(run_id) for name in folders), folders
+    pattern = re.compile(rf"offline-run-\d{{8}}_\d{{6}}-{run_id}(-\d+)?")
+    assert len(folders) == 2 and all(pattern.fullmatch(name) for name in folders), folders
