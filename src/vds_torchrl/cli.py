@@ -57,6 +57,8 @@ def train(cfg: DictConfig) -> float:
     except (Interrupted, NonFiniteError) as err:
         print(f"vds-train: {err}", file=sys.stderr, flush=True)
         sys.exit(3)
+    finally:
+        trainer.close()
     final = history[-1]["eval/success_rate"] if history else float("nan")
     print(f"vds-train: done, final eval/success_rate {final:.3f}; metrics in {run_dir / 'metrics.jsonl'}", flush=True)
     return final

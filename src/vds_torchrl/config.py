@@ -18,6 +18,7 @@ class EnvConfig:
     name: str = MISSING  # short name of the task (used in run names and plots)
     id: str = MISSING  # gymnasium id (or vds_torchrl/Maze?-v0)
     num_envs: int = 2  # parallel copies; also the rollout batch size per cycle
+    workers: bool = False  # step each gymnasium-robotics copy in its own process (torchrl ParallelEnv)
     max_episode_steps: int | None = None  # T; None: the env's own time limit
     n_cycles: int = 50  # cycles per epoch for this task (Baselines: 10 for FetchReach)
     n_epochs: int = 50  # default training length for this task

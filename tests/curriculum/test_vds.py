@@ -207,10 +207,19 @@ def test_metrics_and_recent_goals(tiny_policy, tiny_ensemble) -> None:
 
 
 # ---------------------------------------------------------------------- goal override into the simulators
-@pytest.mark.parametrize("env_id", ["FetchReach-v4", "FetchPush-v4", "HandReach-v3"])
-def test_simulator_reward_follows_the_chosen_goal(env_id: str, tiny_policy, tiny_ensemble) -> None:
+@pytest.mark.parametrize(
+    "env_id, workers",
+    [
+        ("FetchReach-v4", False),
+        ("FetchPush-v4", False),
+        ("HandReach-v3", False),
+        ("FetchPush-v4", True),  # simulators in 2 worker processes (torchrl ParallelEnv)
+        ("HandManipulateBlock-v1", True),
+    ],
+)
+def test_simulator_reward_follows_the_chosen_goal(env_id: str, workers: bool, tiny_policy, tiny_ensemble) -> None:
     torch.manual_seed(0)
-    env = make_env(env_id, num_envs=2, seed=0)
+    env = make_env(env_id, num_envs=2, seed=0, workers=workers)
     transform = VDSGoalTransform(tiny_ensemble(env), tiny_policy(env), 8)
     tenv = TransformedEnv(env, transform)
     td = tenv.reset()
@@ -225,8 +234,8 @@ def test_simulator_reward_follows_the_chosen_goal(env_id: str, tiny_policy, tiny
         torch.testing.assert_close(nxt[K.reward].view(-1), env.family.reward(nxt[K.achieved_goal], chosen))
         torch.testing.assert_close(nxt[K.is_success].view(-1), env.family.success(nxt[K.achieved_goal], chosen))
         td = td["next"].clone().update({K.desired_goal: chosen})
-    for sim, g in zip(env.simulators, chosen):
-        torch.testing.assert_close(torch.as_tensor(sim.goal, dtype=torch.float32), g)
+    torch.testing.assert_close(env.simulator_goals(), chosen)  # what the simulators' own reward used
+    env.close()
 
 
 @pytest.mark.parametrize("env_id", ["FetchReach-v4", "FetchPush-v4"])
@@ -400,3 +409,20 @@ def test_vds_run_resumes_exactly_mid_epoch(compose, tmp_path) -> None:
     resumed = _trainer(compose, tmp_path / "run", overrides)
     resumed.resume_from(tmp_path / "run")  # ... and continue in a fresh process state
     assert _no_time(resumed.train()) == reference
+
+
+def test_vds_run_with_worker_process_envs(compose, tmp_path) -> None:
+    # config alone moves the simulators into worker processes; the proposals still reach them
+    overrides = ["env=fetch_reach", "env.workers=true", "curriculum=vds", "curriculum.n_candidates=16"]
+    from vds_torchrl.trainers.trainer import Trainer
+
+    trainer = Trainer(compose(SMOKE_MAZE[1:] + overrides), tmp_path)
+    try:
+        history = trainer.train()
+        assert math.isfinite(history[-1]["curriculum/disagreement_mean"])
+        chosen = trainer.curriculum.transform.last_proposal["chosen"]
+        torch.testing.assert_close(trainer.base_env.simulator_goals(), chosen)
+        stored = trainer.replay.storage.get(torch.arange(len(trainer.replay)))[K.desired_goal]
+        torch.testing.assert_close(stored[-2:], chosen.unsqueeze(1).expand_as(stored[-2:]))
+    finally:
+        trainer.close()

@@ -1,8 +1,8 @@
-"""The gymnasium-robotics wrapper: specs, truncation, the goal-override contract, seeding."""
+"""The gymnasium-robotics envs, in-process and in worker processes: specs, truncation, the
+goal-override contract, seeding."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
 from torchrl.envs.utils import check_env_specs
@@ -10,9 +10,9 @@ from torchrl.envs.utils import check_env_specs
 from vds_torchrl.envs.factory import make_env
 
 
-@pytest.fixture(scope="module")
-def push_env():
-    env = make_env("FetchPush-v4", num_envs=2, seed=0)
+@pytest.fixture(scope="module", params=[False, True], ids=["in_process", "workers"])
+def push_env(request):
+    env = make_env("FetchPush-v4", num_envs=2, seed=0, workers=request.param)
     yield env
     env.close()
 
@@ -51,7 +51,7 @@ def test_goal_override_reaches_simulator(push_env):
     td["desired_goal"] = new_goal
     td["action"] = torch.zeros(2, 4)
     out = push_env.step(td)["next"]
-    np.testing.assert_allclose(push_env.simulators[0].goal, new_goal[0].numpy(), rtol=0, atol=1e-6)
+    torch.testing.assert_close(push_env.simulator_goals(), new_goal, rtol=0, atol=1e-6)
     assert torch.equal(out["desired_goal"][0], new_goal[0])
     fam = push_env.family
     torch.testing.assert_close(out["reward"].squeeze(-1), fam.reward(out["achieved_goal"], new_goal))
@@ -66,6 +66,28 @@ def test_same_seed_same_episode():
     rb = b.rollout(5, break_when_any_done=False)
     assert torch.equal(ra["next", "observation"], rb["next", "observation"])
     assert not torch.equal(ra["desired_goal"][0, 0], ra["desired_goal"][1, 0])  # copies differ
+
+
+def test_rng_state_round_trip_replays_goals_and_candidates(push_env):
+    state = push_env.rng_state()
+    first = push_env.reset()["desired_goal"], push_env.sample_goal_candidates(16)
+    push_env.set_rng_state(state)
+    again = push_env.reset()["desired_goal"], push_env.sample_goal_candidates(16)
+    for a, b in zip(first, again):
+        assert torch.equal(a, b)
+
+
+def test_reseeding_replays_the_episode(push_env):
+    goals = []
+    for _ in range(2):
+        push_env.set_seed(5)
+        goals.append(push_env.reset()["desired_goal"])
+    assert torch.equal(goals[0], goals[1]) and not torch.equal(goals[0][0], goals[0][1])  # copies differ
+
+
+def test_mazes_refuse_worker_processes():
+    with pytest.raises(ValueError, match="env.workers=false"):
+        make_env("vds_torchrl/MazeA-v0", workers=True)
 
 
 def test_unknown_env_id_lists_choices():

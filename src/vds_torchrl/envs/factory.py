@@ -33,13 +33,21 @@ def make_env(
     max_episode_steps: int | None = None,
     device: str | torch.device = "cpu",
     keys: GoalKeys = DEFAULT_KEYS,
+    workers: bool = False,
 ) -> EnvBase:
     """Build ``num_envs`` batched copies of a supported goal env, seeded with ``seed``.
 
     Every returned env exposes ``family`` (vectorised reward/success),
     ``max_episode_steps`` and ``max_action``, and follows the goal-override contract.
+    ``workers=True`` steps each gymnasium-robotics copy in its own process (torchrl ``ParallelEnv``).
     """
-    if env_id in MAZE_IDS:
+    if workers and env_id in MAZE_IDS:
+        raise ValueError(f"{env_id} is one batched torch env already: set env.workers=false for the mazes")
+    if workers and env_id in ROBOTICS_IDS:
+        from vds_torchrl.envs.workers import WorkerGoalEnv
+
+        env = WorkerGoalEnv(env_id, num_envs=num_envs, max_episode_steps=max_episode_steps, device=device, keys=keys)
+    elif env_id in MAZE_IDS:
         from vds_torchrl.envs.maze import MazeEnv
 
         env = MazeEnv(

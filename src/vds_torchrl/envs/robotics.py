@@ -65,8 +65,12 @@ class RoboticsGoalEnv(EnvBase):
         max_episode_steps: int | None = None,
         device: str | torch.device = "cpu",
         keys: GoalKeys = DEFAULT_KEYS,
+        batched: bool = True,
     ) -> None:
         from vds_torchrl.envs.families import family_from_gym_env
+
+        if not batched and num_envs != 1:
+            raise ValueError("an unbatched RoboticsGoalEnv holds exactly one simulator (num_envs=1)")
 
         _register_robotics()
         made = [gym.make(env_id) for _ in range(num_envs)]
@@ -75,14 +79,16 @@ class RoboticsGoalEnv(EnvBase):
         self.max_episode_steps = int(max_episode_steps or made[0].spec.max_episode_steps)
         self.family: GoalFamily = family_from_gym_env(self._sims[0])
         self.keys = keys
-        super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        # unbatched (batch_size []) is the worker-process form: ParallelEnv stacks workers to [num_envs]
+        super().__init__(device=device, batch_size=torch.Size([num_envs] if batched else []))
+        self._num_sims = num_envs
         space = made[0].observation_space
         obs_dim = space["observation"].shape[0]
         goal_dim = space["desired_goal"].shape[0]
         act_space = made[0].action_space
         self.max_action = float(act_space.high[0])
         self.observation_dim, self.goal_dim, self.action_dim = obs_dim, goal_dim, act_space.shape[0]
-        b = (num_envs,)
+        b = tuple(self.batch_size)
         self.observation_spec = Composite(
             {
                 keys.observation: Unbounded((*b, obs_dim), dtype=torch.float32, device=device),
@@ -105,6 +111,13 @@ class RoboticsGoalEnv(EnvBase):
             shape=b,
             device=device,
         )
+        # the goal is also an input: ParallelEnv forwards state entries of the step tensordict to its
+        # workers, so this is what carries a curriculum's goal into a worker-process simulator
+        self.state_spec = Composite(
+            {keys.desired_goal: Unbounded((*b, goal_dim), dtype=torch.float32, device=device)},
+            shape=b,
+            device=device,
+        )
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
         # curricula draw candidate goals from their own stream (set_seed reseeds it); a per-instance
         # generator, so two unseeded envs never share one
@@ -112,7 +125,7 @@ class RoboticsGoalEnv(EnvBase):
 
     @property
     def num_envs(self) -> int:
-        return self.batch_size[0]
+        return self._num_sims
 
     @property
     def simulators(self) -> list:
@@ -127,14 +140,15 @@ class RoboticsGoalEnv(EnvBase):
             (k.achieved_goal, "achieved_goal"),
             (k.desired_goal, "desired_goal"),
         ):
-            out[key] = torch.from_numpy(np.stack([o[name] for o in obs]).astype(np.float32)).to(self.device)
-        out[k.is_success] = torch.from_numpy(success.reshape(-1, 1)).to(self.device)
+            value = np.stack([o[name] for o in obs]).astype(np.float32)
+            out[key] = torch.from_numpy(value).reshape(*self.batch_size, -1).to(self.device)
+        out[k.is_success] = torch.from_numpy(success).reshape(*self.batch_size, 1).to(self.device)
         return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         k = self.keys
-        actions = tensordict.get(k.action).detach().cpu().numpy().astype(np.float64)
-        goals = tensordict.get(k.desired_goal).detach().cpu().numpy().astype(np.float64)
+        actions = tensordict.get(k.action).detach().cpu().reshape(self._num_sims, -1).numpy().astype(np.float64)
+        goals = tensordict.get(k.desired_goal).detach().cpu().reshape(self._num_sims, -1).numpy().astype(np.float64)
         obs, rewards, success = [], np.empty(self.num_envs, np.float32), np.empty(self.num_envs, bool)
         for i, sim in enumerate(self._sims):
             sim.goal = goals[i].copy()  # goal-override contract (see module docstring)
@@ -143,9 +157,10 @@ class RoboticsGoalEnv(EnvBase):
             rewards[i] = r
             success[i] = bool(info["is_success"])
         self._elapsed += 1
-        truncated = torch.from_numpy(self._elapsed >= self.max_episode_steps).view(-1, 1).to(self.device)
+        truncated = torch.from_numpy(self._elapsed >= self.max_episode_steps).view(*self.batch_size, 1)
+        truncated = truncated.to(self.device)
         out = self._obs_td(obs, success)
-        out[k.reward] = torch.from_numpy(rewards).view(-1, 1).to(self.device)
+        out[k.reward] = torch.from_numpy(rewards).view(*self.batch_size, 1).to(self.device)
         out[k.truncated] = truncated
         out[k.terminated] = torch.zeros_like(truncated)
         out[k.done] = truncated.clone()
@@ -168,7 +183,7 @@ class RoboticsGoalEnv(EnvBase):
             [bool(sim._is_success(o["achieved_goal"], o["desired_goal"])) for sim, o in zip(self._sims, obs)]
         )
         out = self._obs_td(obs, success)
-        zeros = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
+        zeros = torch.zeros(*self.batch_size, 1, dtype=torch.bool, device=self.device)
         out[k.done], out[k.terminated], out[k.truncated] = zeros, zeros.clone(), zeros.clone()
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
@@ -179,13 +194,13 @@ class RoboticsGoalEnv(EnvBase):
         self._candidate_rng = np.random.default_rng(None if seed is None else int(seed) + 7_919)
 
     def sample_goal_candidates(self, n: int) -> torch.Tensor:
-        """``[num_envs, n, goal_dim]`` goals from each env's own goal distribution at its current state.
+        """``[*batch_size, n, goal_dim]`` goals from each env's own goal distribution at its current state.
 
         Fetch: the env's ``_sample_goal`` vectorised (it depends on the episode's initial
         gripper position). Hand: the env's own ``_sample_goal`` called ``n`` times, with a
         separate random stream swapped in so proposing never shifts the env's goal sequence.
         """
-        out = np.empty((self.num_envs, n, self.goal_dim), dtype=np.float64)
+        out = np.empty((self._num_sims, n, self.goal_dim), dtype=np.float64)
         rng = self._candidate_rng
         for i, sim in enumerate(self._sims):
             if hasattr(sim, "initial_gripper_xpos") and hasattr(sim, "target_range"):
@@ -198,7 +213,12 @@ class RoboticsGoalEnv(EnvBase):
                         out[i, j] = sim._sample_goal()
                 finally:
                     sim._np_random = saved
-        return torch.from_numpy(out.astype(np.float32)).to(self.device)
+        return torch.from_numpy(out.astype(np.float32)).reshape(*self.batch_size, n, -1).to(self.device)
+
+    def simulator_goals(self) -> torch.Tensor:
+        """``[*batch_size, goal_dim]``: the goal each simulator holds now (what its reward uses)."""
+        goals = np.stack([sim.goal for sim in self._sims]).astype(np.float32)
+        return torch.from_numpy(goals).reshape(*self.batch_size, -1).to(self.device)
 
     def rng_state(self) -> dict:
         """Random streams of every copy (for exact resume at an episode boundary)."""

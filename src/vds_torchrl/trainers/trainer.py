@@ -164,9 +164,16 @@ class Trainer:
             )
         seed_everything(cfg.seed)
         env_kw = dict(
-            num_envs=cfg.env.num_envs, max_episode_steps=cfg.env.max_episode_steps, device=self.device, keys=keys
+            num_envs=cfg.env.num_envs,
+            max_episode_steps=cfg.env.max_episode_steps,
+            device=self.device,
+            keys=keys,
+            workers=cfg.env.workers,
         )
-        base_env = make_env(cfg.env.id, seed=cfg.seed, **env_kw)
+        try:
+            base_env = make_env(cfg.env.id, seed=cfg.seed, **env_kw)
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
         # evaluation seeds far from the training ones so the two never share goal streams
         self.eval_env = make_env(cfg.env.id, seed=cfg.seed + 1_000_003, **env_kw)
         self.T = base_env.max_episode_steps
@@ -457,6 +464,11 @@ class Trainer:
         except OSError as err:
             log.error("could not write checkpoint %s (%s); the previous checkpoint is intact", path, err)
             raise
+
+    def close(self) -> None:
+        """Shut the envs down (worker processes of ``env.workers=true`` included)."""
+        for env in (self.base_env, self.eval_env):  # TransformedEnv.close would not reach the base env
+            env.close(raise_if_closed=False)
 
     def resume_from(self, path: str | Path) -> None:
         """Load a checkpoint and cut the run folder's metric files back to its epoch."""
