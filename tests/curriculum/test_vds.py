@@ -411,18 +411,32 @@ def test_vds_run_resumes_exactly_mid_epoch(compose, tmp_path) -> None:
     assert _no_time(resumed.train()) == reference
 
 
-def test_vds_run_with_worker_process_envs(compose, tmp_path) -> None:
+def test_vds_run_with_worker_process_envs_resumes_exactly(compose, tmp_path) -> None:
     # config alone moves the simulators into worker processes; the proposals still reach them
-    overrides = ["env=fetch_reach", "env.workers=true", "curriculum=vds", "curriculum.n_candidates=16"]
     from vds_torchrl.trainers.trainer import Trainer
 
-    trainer = Trainer(compose(SMOKE_MAZE[1:] + overrides), tmp_path)
+    cfg = compose(
+        SMOKE_MAZE[1:]
+        + ["env=fetch_reach", "env.workers=true", "curriculum=vds", "curriculum.n_candidates=16", "seed=5"]
+    )
+    trainers = [Trainer(cfg, tmp_path / "ref")]
     try:
-        history = trainer.train()
+        reference = trainers[0]
+        history = reference.train()
         assert math.isfinite(history[-1]["curriculum/disagreement_mean"])
-        chosen = trainer.curriculum.transform.last_proposal["chosen"]
-        torch.testing.assert_close(trainer.base_env.simulator_goals(), chosen)
-        stored = trainer.replay.storage.get(torch.arange(len(trainer.replay)))[K.desired_goal]
+        chosen = reference.curriculum.transform.last_proposal["chosen"]
+        torch.testing.assert_close(reference.base_env.simulator_goals(), chosen)
+        stored = reference.replay.storage.get(torch.arange(len(reference.replay)))[K.desired_goal]
         torch.testing.assert_close(stored[-2:], chosen.unsqueeze(1).expand_as(stored[-2:]))
+
+        trainers.append(first := Trainer(cfg, tmp_path / "run"))  # built after: trainers share torch's RNG
+        first.run_cycle(first.progress)  # one cycle, checkpoint, continue in a fresh trainer
+        (tmp_path / "run").mkdir(exist_ok=True)
+        first.save_checkpoint()
+        first.close()
+        trainers.append(Trainer(cfg, tmp_path / "run"))
+        trainers[-1].resume_from(tmp_path / "run")
+        assert _no_time(trainers[-1].train()) == _no_time(history)
     finally:
-        trainer.close()
+        for trainer in trainers:
+            trainer.close()
