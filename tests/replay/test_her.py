@@ -123,3 +123,30 @@ def test_memory_is_one_copy_of_the_data(family):
     stored = sum(v.numel() * v.element_size() for v in rb._storage._storage.values(True, True))
     one_copy = n_episodes * T * 4 * (obs_dim + 3 + 3 + 4)  # float32 (o, ag, g, u) per step
     assert stored <= 1.2 * one_copy, stored / one_copy
+
+
+@pytest.mark.parametrize("memmap", [False, True])
+def test_frame_gather_equals_the_plain_storage_get(family, tmp_path, memmap):
+    from torchrl.data import LazyMemmapStorage, LazyTensorStorage
+
+    from vds_torchrl.replay.her import EpisodeMemmapStorage, EpisodeStorage
+
+    n = 12
+    if memmap:
+        ours, plain = (
+            EpisodeMemmapStorage(n, scratch_dir=str(tmp_path / "a")),
+            LazyMemmapStorage(n, scratch_dir=str(tmp_path / "b")),
+        )
+    else:
+        ours, plain = EpisodeStorage(n), LazyTensorStorage(n)
+    rb = EpisodeReplayBuffer(n * T, T, family, storage=ours)
+    for first in (0, 8, 16):  # the third extend wraps the ring
+        episodes = coded_episodes(8, first)
+        rows = rb.extend(episodes)
+        plain.set(rows, episodes)
+    index = rb._sampler.sample(ours, 4096)[0]
+    fast, reference = ours.get(index), plain.get(index)
+    assert set(fast.keys()) == set(ours.frames_read)
+    for key, m in ours.frames_read.items():
+        assert torch.equal(fast[key], reference[key][:, :m]), key
+    assert torch.equal(ours.get(torch.arange(n))["observation"], plain.get(torch.arange(n))["observation"])

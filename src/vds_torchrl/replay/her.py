@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import torch
 from tensordict import MemoryMappedTensor, TensorDict, TensorDictBase, is_tensor_collection
-from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.data import LazyMemmapStorage, LazyTensorStorage, ReplayBuffer
 from torchrl.data.replay_buffers.samplers import Sampler
 from torchrl.envs.transforms import Transform
 
@@ -26,7 +26,7 @@ from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 
 CURRENT, NEXT, FUTURE = 0, 1, 2
 RELABELLED_KEY = "her_relabelled"
-# How many of the frames (t, t+1, t') HindsightRelabel reads, per key (see _frames_read)
+# How many of the frames (t, t+1, t') HindsightRelabel reads, per key (see FrameGatherMixin)
 _FRAMES_READ = {"observation": 2, "achieved_goal": 3, "desired_goal": 1, "action": 1}
 
 
@@ -149,6 +149,56 @@ def rollout_to_episodes(rollout: TensorDictBase, keys: GoalKeys = DEFAULT_KEYS) 
     return TensorDict(frames, batch_size=[b, t + 1], device=rollout.device)
 
 
+class FrameGatherMixin:
+    """Storage mixin: ``get((episode[B, 3], frame[B, 3]))`` reads only what HER relabelling needs.
+
+    Why not the plain ``get``: indexing the whole ``[n_episodes, T + 1]`` tensordict with a
+    ``[B, 3]`` index pair copies every key at all three frames through tensordict's generic
+    indexing; one flat ``index_select`` per key, limited to ``frames_read[key]`` leading frames,
+    gives the same values for what :class:`HindsightRelabel` reads at about 0.6x the cost
+    (``benchmarks/her_sampling.py``). Any other index, or storage contents other than
+    contiguous plain or memory-mapped tensors, go through the parent's ``get``.
+    """
+
+    frames_read: dict | None = None  # key -> number of leading frames of (t, t+1, t') to read
+
+    def get(self, index):
+        data = getattr(self, "_storage", None)
+        fast = (
+            self.frames_read
+            and isinstance(index, tuple)
+            and len(index) == 2
+            and all(isinstance(i, torch.Tensor) and i.ndim == 2 for i in index)
+            and is_tensor_collection(data)
+            and data.batch_dims >= 2
+        )
+        if not fast:
+            return super().get(index)
+        tensors = []
+        for key, m in self.frames_read.items():
+            v = data.get(key, None)
+            if not (type(v) is torch.Tensor or type(v) is MemoryMappedTensor) or not v.is_contiguous():
+                return super().get(index)
+            tensors.append((key, m, v))
+        episode, frame = index
+        device = tensors[0][2].device
+        flat = episode.to(device) * data.batch_size[1] + frame.to(device)  # rows of the [n_episodes * (T + 1)] view
+        batch = flat.shape[0]
+        out = TensorDict({}, batch_size=[batch], device=device)
+        for key, m, v in tensors:
+            rows = v.view(-1, *v.shape[2:]).index_select(0, flat[:, :m].reshape(-1)).as_subclass(torch.Tensor)
+            out.set(key, rows.view(batch, m, *v.shape[2:]))
+        return out
+
+
+class EpisodeStorage(FrameGatherMixin, LazyTensorStorage):
+    """In-memory ``[n_episodes, T + 1]`` episode rows with the HER frame gather."""
+
+
+class EpisodeMemmapStorage(FrameGatherMixin, LazyMemmapStorage):
+    """Memory-mapped ``[n_episodes, T + 1]`` episode rows (replay above the memory budget)."""
+
+
 class EpisodeReplayBuffer(ReplayBuffer):
     """torchrl ``ReplayBuffer`` over whole episodes with HER relabelling at sample time.
 
@@ -171,8 +221,11 @@ class EpisodeReplayBuffer(ReplayBuffer):
         n_episodes = max(1, capacity // episode_length)
         self.episode_length = episode_length
         self.keys = keys
+        storage = storage if storage is not None else EpisodeStorage(n_episodes, device=device)
+        if isinstance(storage, FrameGatherMixin):
+            storage.frames_read = {getattr(keys, name): m for name, m in _FRAMES_READ.items()}
         super().__init__(
-            storage=storage if storage is not None else LazyTensorStorage(n_episodes, device=device),
+            storage=storage,
             sampler=FutureGoalSampler(episode_length),
             transform=HindsightRelabel(family, relabel_probability, keys),
             batch_size=batch_size,
@@ -190,64 +243,6 @@ class EpisodeReplayBuffer(ReplayBuffer):
         self, episode_ids: torch.Tensor, batch_size: int, relabel_probability: float | None = None
     ) -> TensorDict:
         """HER transitions drawn from the given episode rows only (for normaliser updates)."""
-        index = self._sampler.draw(episode_ids, batch_size)
-        frames = self._gather(index)
+        frames = self._storage.get(self._sampler.draw(episode_ids, batch_size))
         her = self.relabel
         return her.relabel(frames, her.relabel_probability if relabel_probability is None else relabel_probability)
-
-    # ------------------------------------------------------------------ fast gather
-    def _frames_read(self) -> tuple[tuple, ...]:
-        """``(key, m)``: :class:`HindsightRelabel` reads frames ``(t, t+1, t')[:m]`` of ``key``, nothing else."""
-        k = self.keys
-        return tuple((getattr(k, name), m) for name, m in _FRAMES_READ.items())
-
-    def _gather(self, index: tuple[torch.Tensor, torch.Tensor]) -> TensorDictBase:
-        """The frames ``index = (episode[B, 3], frame[B, 3])`` of the storage, for the relabel transform.
-
-        Same values as ``self._storage.get(index)`` for every key and frame the transform
-        reads (so the same HER batch), but gathered straight from the storage's tensors:
-        one flat row index and one ``index_select`` per key, only for the frames that
-        key needs. Any storage other than contiguous plain or memory-mapped tensors
-        (lists, other tensor types, not yet initialised) goes through ``storage.get``.
-        """
-        data = getattr(self._storage, "_storage", None)
-        episode, frame = index
-        if not is_tensor_collection(data) or data.batch_dims < 2:
-            return self._storage.get(index)
-        width = data.batch_size[1]
-        tensors = []
-        for key, m in self._frames_read():
-            v = data.get(key, None)
-            if not (type(v) is torch.Tensor or type(v) is MemoryMappedTensor) or not v.is_contiguous():
-                return self._storage.get(index)
-            tensors.append((key, m, v))
-        device = tensors[0][2].device
-        flat = episode.to(device) * width + frame.to(device)  # [B, 3] rows of the [n_episodes * (T + 1)] view
-        batch = flat.shape[0]
-        out = TensorDict({}, batch_size=[batch], device=device)
-        for key, m, v in tensors:
-            rows = v.view(-1, *v.shape[2:]).index_select(0, flat[:, :m].reshape(-1)).as_subclass(torch.Tensor)
-            out.set(key, rows.view(batch, m, *v.shape[2:]))
-        return out
-
-    def _sample(self, batch_size: int):
-        """torchrl's ``_sample`` with :meth:`_gather` in place of ``storage.get`` (same draws, same batch).
-
-        Used only in the default set-up (this sampler, the relabel transform alone, no
-        pinned memory, sample units or generation tracking); anything else runs torchrl's.
-        """
-        fast = (
-            isinstance(self._sampler, FutureGoalSampler)
-            and len(self._transform) == 1
-            and getattr(self, "_sample_unit", None) is None
-            and not getattr(self, "_pin_memory", False)
-            and not getattr(self._writer, "tracks_generations", False)
-            and getattr(self._collate_fn, "__name__", None) == "_collate_id"
-        )
-        if not fast:
-            return super()._sample(batch_size)
-        with self._replay_lock, self._write_lock:
-            index, info = self._sampler.sample(self._storage, batch_size)
-            info["index"] = index
-            frames = self._gather(index)
-        return self._transform(frames), info

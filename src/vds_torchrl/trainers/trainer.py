@@ -27,7 +27,7 @@ from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.exploration import EpsilonGaussianExploration
 from vds_torchrl.modules.networks import make_actor, make_critic, make_normalizer_module, make_policy
 from vds_torchrl.objectives.ddpg import HERDDPGLoss
-from vds_torchrl.replay.her import EpisodeReplayBuffer, rollout_to_episodes
+from vds_torchrl.replay.her import EpisodeMemmapStorage, EpisodeReplayBuffer, rollout_to_episodes
 from vds_torchrl.trainers.checkpoint import (
     FILENAME,
     CheckpointError,
@@ -208,8 +208,6 @@ class Trainer:
         nbytes = n_episodes * (self.T + 1) * (4 * floats_per_frame + 1)
         if nbytes <= self.cfg.algo.replay_memory_budget_gb * 2**30:
             return None
-        from torchrl.data import LazyMemmapStorage
-
         scratch = self.run_dir / "replay_memmap"
         log.info(
             "replay buffer (%.1f GB) exceeds the %.1f GB budget: memory-mapped in %s",
@@ -217,7 +215,7 @@ class Trainer:
             self.cfg.algo.replay_memory_budget_gb,
             scratch,
         )
-        return LazyMemmapStorage(n_episodes, scratch_dir=str(scratch), device=self.device)
+        return EpisodeMemmapStorage(n_episodes, scratch_dir=str(scratch), device=self.device)
 
     # ------------------------------------------------------------------ collection
     @torch.no_grad()
