@@ -44,7 +44,8 @@ UNIFORM_FALLBACK_BELOW = 1e-12
 
 # f: ensemble std -> unnormalised sampling weight (paper Appendix D). "var" and "square" are
 # the same number (the population variance is the square of the population std); both
-# names exist because the config and the paper use them.
+# names exist because the config and the paper use them. "tanh" is tanh(std) as in the paper's
+# Appendix E (the authors' released code applies tanh to the variance instead).
 DISAGREEMENT_FUNCTIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
     "identity": lambda std: std,
     "var": torch.square,
