@@ -36,7 +36,7 @@ def bench(session: nox.Session) -> None:
     """All benchmarks in --quick mode (pass `-- --full` for the full figures)."""
     session.install("-e", ".[cpu,dev,bench]")
     quick = [] if "--full" in session.posargs else ["--quick"]
-    for script in ("throughput", "her_sampling", "vds_overhead", "maze_throughput", "checkpoint"):
+    for script in ("throughput", "her_sampling", "vds_overhead", "maze_throughput", "env_step", "checkpoint"):
         path = f"benchmarks/{script}.py"
         import os
 

@@ -1,0 +1,127 @@
+"""Env steps per second of our robotics envs against torchrl's own wrappers (FetchPush, 2 envs).
+
+Five ways to step ``num_envs`` FetchPush simulators with random actions, each timed over
+whole ``env.rollout(T)`` calls (the reset included, as in training):
+
+- ``raw``: a plain Python loop over the gymnasium envs (the floor no wrapper can beat);
+- ``ours``: :class:`RoboticsGoalEnv`, in-process (the default training env);
+- ``torchrl_serial``: torchrl ``SerialEnv`` over ``GymEnv`` (what a torchrl user would write);
+- ``workers``: :class:`WorkerGoalEnv` (``env.workers=true``: torchrl ``ParallelEnv`` workers);
+- ``torchrl_parallel``: torchrl ``ParallelEnv`` over ``GymEnv``.
+
+torchrl's ``GymEnv`` here keeps gymnasium's float64 and reads no ``is_success``, so it does
+less than ours; the ratios are conservative. Worker figures depend on free cores: on a
+2-core machine the workers compete with the main process.
+
+    python benchmarks/env_step.py [--quick] [--num-envs 2] [--threads 1]
+
+Writes ``benchmarks/results/env_step.json`` (``ours_steps_per_s``, ``torchrl_serial_steps_per_s``,
+``ratio_vs_torchrl_serial``, ``workers_steps_per_s``, ``torchrl_parallel_steps_per_s``,
+``ratio_workers_vs_torchrl_parallel``, ``raw_steps_per_s``, ``ratio_vs_raw``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from vds_torchrl.envs.robotics import RoboticsGoalEnv, _register_robotics
+from vds_torchrl.envs.workers import WorkerGoalEnv
+
+ENV_ID = "FetchPush-v4"
+T = 50
+RESULTS = Path(__file__).resolve().parent / "results" / "env_step.json"
+
+
+def _gym_env():
+    from torchrl.envs import GymEnv
+
+    _register_robotics()
+    return GymEnv(ENV_ID)
+
+
+def time_rollouts(env, episodes: int) -> float:
+    """Env steps per second over ``episodes`` rollouts of ``T`` steps (after one warm-up rollout)."""
+    env.rollout(T, break_when_any_done=False)
+    t0 = time.perf_counter()
+    for _ in range(episodes):
+        td = env.rollout(T, break_when_any_done=False)
+    dt = time.perf_counter() - t0
+    return episodes * td.numel() / dt
+
+
+def time_raw(num_envs: int, episodes: int) -> float:
+    _register_robotics()
+    envs = [gym.make(ENV_ID).unwrapped for _ in range(num_envs)]
+    rng = np.random.default_rng(0)
+    for i, e in enumerate(envs):
+        e.reset(seed=i)
+    t0 = time.perf_counter()
+    for _ in range(episodes):
+        for e in envs:
+            e.reset()
+        for _ in range(T):
+            for e in envs:
+                e.step(rng.uniform(-1, 1, 4))
+    return episodes * T * num_envs / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="fewer episodes (under a minute)")
+    parser.add_argument("--num-envs", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    from torchrl.envs import ParallelEnv, SerialEnv
+
+    episodes = 4 if args.quick else 20
+    n = args.num_envs
+    result: dict[str, object] = {"env_id": ENV_ID, "num_envs": n, "episodes": episodes, "quick": args.quick}
+    result["raw_steps_per_s"] = time_raw(n, episodes)
+    ours = RoboticsGoalEnv(ENV_ID, num_envs=n)
+    ours.set_seed(0)
+    result["ours_steps_per_s"] = time_rollouts(ours, episodes)
+    serial = SerialEnv(n, _gym_env)
+    serial.set_seed(0)
+    result["torchrl_serial_steps_per_s"] = time_rollouts(serial, episodes)
+    for env in (ours, serial):
+        env.close()
+    workers = WorkerGoalEnv(ENV_ID, num_envs=n)
+    workers.set_seed(0)
+    result["workers_steps_per_s"] = time_rollouts(workers, episodes)
+    workers.close()
+    parallel = ParallelEnv(n, _gym_env)
+    parallel.set_seed(0)
+    result["torchrl_parallel_steps_per_s"] = time_rollouts(parallel, episodes)
+    parallel.close()
+
+    result["ratio_vs_torchrl_serial"] = result["ours_steps_per_s"] / result["torchrl_serial_steps_per_s"]
+    result["ratio_workers_vs_torchrl_parallel"] = result["workers_steps_per_s"] / result["torchrl_parallel_steps_per_s"]
+    result["ratio_vs_raw"] = result["ours_steps_per_s"] / result["raw_steps_per_s"]
+    result.update(torch=torch.__version__, cpu_count=os.cpu_count())
+    result["machine"] = platform.machine()
+    result["torch_threads"] = torch.get_num_threads()
+    for name in ("raw", "ours", "torchrl_serial", "workers", "torchrl_parallel"):
+        print(f"  {name:17s} {result[f'{name}_steps_per_s']:8.0f} env-steps/s")
+    print(
+        f"  ours / torchrl SerialEnv(GymEnv) {result['ratio_vs_torchrl_serial']:.2f}x; "
+        f"workers / torchrl ParallelEnv(GymEnv) {result['ratio_workers_vs_torchrl_parallel']:.2f}x; "
+        f"ours / raw loop {result['ratio_vs_raw']:.2f}"
+    )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
