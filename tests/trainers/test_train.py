@@ -80,3 +80,25 @@ def test_fetch_reach_learns(compose, tmp_path):
     assert trainer.n_cycles == 10
     history = trainer.train()
     assert max(h["eval/success_rate"] for h in history) >= 0.9, [h["eval/success_rate"] for h in history]
+
+
+def test_maze_a_learns_the_goals_near_the_start(compose, tmp_path):
+    """HER on MazeA (3 x 64 nets): after 2 epochs (2000 steps) the goals within 0.45 of the start
+    are reached at the last step far more often than by the untrained policy.
+
+    Measured (1 thread): untrained 0.08 for seeds 0-2; after 2 epochs 0.88, 0.71, 0.92.
+    """
+    from vds_torchrl.viz.heatmaps import policy_success
+
+    cfg = compose(
+        ["env=maze_a", "logger=none", "algo.hidden=64", "trainer.n_epochs=2", "trainer.n_test_rollouts=1"]
+        + ["trainer.progress_bar=false", "seed=0"]
+    )
+    trainer = Trainer(cfg, tmp_path)
+    trainer.base_env.reset()
+    goals = trainer.base_env.sample_goal_candidates(4000)[0]  # the maze's own goal distribution
+    near = goals[(goals - trainer.base_env.start.cpu()).norm(dim=-1) < 0.45][:200]
+    untrained = policy_success(trainer, near).float().mean().item()
+    trainer.train()
+    learned = policy_success(trainer, near).float().mean().item()
+    assert untrained < 0.2 and learned >= 0.5, (untrained, learned)
