@@ -41,20 +41,22 @@ def test_fetch_push_vds_her_curve(compose, tmp_path, seed):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("maze", ["maze_a", "maze_b"])
-@pytest.mark.parametrize("curriculum", ["vds", "uniform"])
+@pytest.mark.parametrize("curriculum", ["vds_light", "uniform"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_maze_curves_with_heatmaps(compose, tmp_path, maze, curriculum, seed):
-    """Issue 4's learning check: success vs env steps and the goal-space figures every 5 epochs."""
+    """Issue 4's learning check (docs/results/maze): 30 epochs, goal-space figures every 10 epochs."""
     cfg = compose(
         [
             f"env={maze}",
             f"curriculum={curriculum}",
             f"seed={seed}",
             "logger=csv",
-            "viz.every=5",
+            "trainer.n_epochs=30",
+            "viz.every=10",
+            "viz.grid=25",
             "trainer.progress_bar=false",
         ]
     )
     history = Trainer(cfg, tmp_path).train()
     print([(h["env_steps"], h["eval/success_rate"]) for h in history])
-    assert list((tmp_path / "figures").glob("goal_space_epoch*.png"))
+    assert len(list((tmp_path / "figures").glob("goal_space_epoch*.png"))) == 3
