@@ -125,6 +125,36 @@ def test_sigterm_writes_checkpoint_and_resume_finishes(tmp_path):
     assert [m["epoch"] for m in read_metrics(run_dir)] == [1, 2, 3]
 
 
+def test_ctrl_c_with_worker_envs_checkpoints_and_leaves_no_process(tmp_path):
+    # Ctrl-C reaches the whole process group: the env workers must leave it to the trainer
+    run_dir = tmp_path / "run"
+    args = [a for a in LONG_TINY if not a.startswith("env=")] + ["env=fetch_reach", "env.workers=true"]
+    proc = subprocess.Popen(
+        cli(*args, "trainer.n_epochs=50", f"hydra.run.dir={run_dir}", "trainer.checkpoint_every=0"),
+        env=dict(os.environ, RL_WARNINGS="0"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, like a terminal job
+    )
+    deadline = time.time() + 300
+    while time.time() < deadline and not (run_dir / "metrics.jsonl").exists():
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 3, err[-2000:]
+    assert load_checkpoint(run_dir / "checkpoint.pt")["epoch"] >= 1
+    deadline = time.time() + 30  # no worker outlives the run (an exited one may be reaped late)
+    while time.time() < deadline:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.2)
+    else:
+        pytest.fail("env worker processes outlived the run")
+
+
 def test_resume_auto_in_existing_folder(compose, tmp_path):
     env = dict(os.environ, RL_WARNINGS="0")
     args = ["debug=smoke", "env=maze_a", "logger=none", f"hydra.run.dir={tmp_path}", "resume=auto"]

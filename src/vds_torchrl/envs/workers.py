@@ -10,12 +10,26 @@ Use it when simulation, not the update, is the bottleneck (Hand envs, many cores
 from __future__ import annotations
 
 import functools
+import os
+import signal
 
 import torch
 from torchrl.envs import ParallelEnv
 
 from vds_torchrl.envs.robotics import RoboticsGoalEnv
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+
+
+def _worker_env(env_id: str, *, parent_pid: int, **kwargs) -> RoboticsGoalEnv:
+    """Build one worker's env; in a worker process, leave SIGINT/SIGTERM to the training process.
+
+    A Ctrl-C or a scheduler's SIGTERM reaches the whole process group; the trainer answers it by
+    finishing the cycle and writing a checkpoint, which needs its workers alive until it closes them.
+    """
+    if os.getpid() != parent_pid:  # torchrl also builds one env in the parent, for the specs
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    return RoboticsGoalEnv(env_id, **kwargs)
 
 
 class WorkerGoalEnv(ParallelEnv):
@@ -36,7 +50,13 @@ class WorkerGoalEnv(ParallelEnv):
         mp_start_method: str | None = None,
     ) -> None:
         make_worker_env = functools.partial(
-            RoboticsGoalEnv, env_id, num_envs=1, max_episode_steps=max_episode_steps, keys=keys, batched=False
+            _worker_env,
+            env_id,
+            parent_pid=os.getpid(),
+            num_envs=1,
+            max_episode_steps=max_episode_steps,
+            keys=keys,
+            batched=False,
         )
         # one probe simulator in this process for the metadata the trainer and curricula read
         probe = make_worker_env()
