@@ -1,4 +1,5 @@
-# VDS with the lighter ensemble schedule (256 x 40 per cycle, like the DDPG updates); same proposal
+# VDS with the lighter ensemble schedule (256 x 40 per cycle, like the DDPG updates); same proposal.
+# The default of the authors' released runner (vds_config.py); the paper's text states 1000 x 100 (curriculum=vds).
 defaults:
   - curriculum_schema
   - _self_
