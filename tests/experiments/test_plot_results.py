@@ -169,3 +169,14 @@ def test_metric_helpers():
     assert pr.area_under_curve(np.array([7.0]), np.array([0.4])) == pytest.approx(0.4)
     assert pr.steps_to(steps, mean, 0.5) == 10.0 and pr.steps_to(steps, mean, 1.5) is None
     assert pr.method_name("vds", True) == "VDS+HER" and pr.method_name("uniform", False) == "DDPG"
+
+
+def test_smoothing_is_a_trailing_mean_per_run(sweep):
+    assert np.allclose(pr.trailing_mean(np.array([0.0, 1.0, 2.0, 3.0]), 2), [0.0, 0.5, 1.5, 2.5])
+    assert np.array_equal(pr.trailing_mean(np.array([0.2, 0.4]), 1), [0.2, 0.4])
+    assert pr.main([str(sweep), "--n-boot", "200", "--smooth", "2"]) == 0
+    rows = read_summary(sweep / "plots")
+    # VDS seeds' last two points: (0.75, 1), (0.75, 1), (1, 0.75) -> 0.875 each
+    assert float(rows["VDS+HER"]["final_success"]) == pytest.approx(0.875)
+    assert "trailing mean over 2" in (sweep / "plots" / "summary.md").read_text()
+    assert pr.main([str(sweep), "--smooth", "0"]) == 2

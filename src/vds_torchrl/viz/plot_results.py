@@ -206,6 +206,23 @@ def load_run(run_dir: Path, x: str = "env_steps", metric: str = "eval/success_ra
     )
 
 
+def trailing_mean(values: np.ndarray, window: int) -> np.ndarray:
+    """Mean of each point and the ``window - 1`` before it (fewer at the start); ``window`` 1 is the identity.
+
+    Per run, before seeds are aggregated: evaluation with a few episodes per epoch is noisy,
+    and a trailing window never looks ahead of the step it is drawn at.
+    """
+    if window < 1:
+        raise ValueError(f"the smoothing window must be >= 1, got {window}")
+    values = np.asarray(values, dtype=float)
+    if window == 1:
+        return values.copy()  # exact (the cumulative-sum route rounds)
+    total = np.concatenate([[0.0], np.cumsum(values)])
+    idx = np.arange(1, len(values) + 1)
+    start = np.maximum(idx - window, 0)
+    return (total[idx] - total[start]) / (idx - start)
+
+
 # ---------------------------------------------------------------------------- grouping
 def method_name(curriculum: str, her: bool) -> str:
     """The paper's name of a curriculum x HER combination (VDS+HER, HER, VDS, DDPG)."""
@@ -359,7 +376,13 @@ def summary_rows(curves: list[Curve], thresholds: tuple[float, ...] = (0.5, 0.9)
 
 # ---------------------------------------------------------------------------- outputs
 def write_tables(
-    rows: list[dict], curves: list[Curve], out_dir: Path, thresholds: tuple[float, ...], metric: str, ci: float
+    rows: list[dict],
+    curves: list[Curve],
+    out_dir: Path,
+    thresholds: tuple[float, ...],
+    metric: str,
+    ci: float,
+    smooth: int = 1,
 ) -> list[Path]:
     """``summary.csv``, ``summary.md`` and ``curves.csv``; returns their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -370,7 +393,7 @@ def write_tables(
         w.writeheader()
         for row in rows:
             w.writerow({k: ("" if v is None else v) for k, v in row.items()})
-    paths[1].write_text(markdown_table(rows, thresholds, metric, ci))
+    paths[1].write_text(markdown_table(rows, thresholds, metric, ci, smooth))
     with paths[2].open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["env", "method", "env_steps", "mean", "ci_low", "ci_high", "n_runs"])
@@ -381,7 +404,11 @@ def write_tables(
 
 
 def markdown_table(
-    rows: list[dict], thresholds: tuple[float, ...], metric: str = "eval/success_rate", ci: float = 95.0
+    rows: list[dict],
+    thresholds: tuple[float, ...],
+    metric: str = "eval/success_rate",
+    ci: float = 95.0,
+    smooth: int = 1,
 ) -> str:
     """The summary as a GitHub markdown table."""
     head = ["task", "method", "seeds", f"final {metric} [{ci:g}% CI]", "AUC", *(f"steps to {t:g}" for t in thresholds)]
@@ -401,6 +428,8 @@ def markdown_table(
         "env_steps divided by the step range; steps to x: first env_steps where the mean curve is >= x "
         "(— : never)."
     ]
+    if smooth > 1:
+        notes.append(f"Each run's curve is a trailing mean over {smooth} evaluations before seeds are aggregated.")
     return "\n".join(lines) + "\n\n" + "\n".join(notes) + "\n"
 
 
@@ -497,6 +526,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-boot", type=int, default=2000, help="bootstrap resamples (default: 2000)")
     p.add_argument("--boot-seed", type=int, default=0, help="seed of the bootstrap (default: 0)")
     p.add_argument("--formats", nargs="+", default=["png", "pdf"], help="figure formats (default: png pdf)")
+    p.add_argument(
+        "--smooth",
+        type=int,
+        default=1,
+        metavar="K",
+        help="trailing mean over K evaluations of each run before aggregating (default: 1, none)",
+    )
     return p
 
 
@@ -516,6 +552,11 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    if args.smooth < 1:
+        print(f"vds-plot: --smooth must be >= 1, got {args.smooth}", file=sys.stderr)
+        return 2
+    for run in runs:
+        run.values = trailing_mean(run.values, args.smooth)
     assign_lines(runs, args.line)
     curves = aggregate(runs, n_boot=args.n_boot, ci=args.ci, seed=args.boot_seed)
     if not curves:
@@ -530,9 +571,9 @@ def main(argv: list[str] | None = None) -> int:
     written = plot_curves(
         curves, out_dir / args.metric.replace("/", "_"), args.metric, args.x, tuple(args.formats), args.ci
     )
-    written += write_tables(rows, curves, out_dir, thresholds, args.metric, args.ci)
+    written += write_tables(rows, curves, out_dir, thresholds, args.metric, args.ci, args.smooth)
     print(f"vds-plot: {len(runs)} runs, {len(curves)} curves in {len({c.env for c in curves})} panels")
-    print(markdown_table(rows, thresholds, args.metric, args.ci))
+    print(markdown_table(rows, thresholds, args.metric, args.ci, args.smooth))
     for path in written:
         print(f"vds-plot: wrote {path}")
     return 0
