@@ -46,14 +46,14 @@ logger:
   group: null
   tags: []
 trainer:
-  n_epochs: 15
+  n_epochs: 30
   n_cycles: null
   n_test_rollouts: 10
   progress_bar: false
   checkpoint_every: 1
   num_threads: null
 viz:
-  every: 5
+  every: 10
   grid: 25
 seed: 0
 device: auto

@@ -2,10 +2,38 @@ hydra:
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${env.name}_${hydra:runtime.choices.curriculum}_seed${seed}
   sweep:
-    dir: /tmp/maze_sweep
+    dir: /work/maze_sweep/runs
     subdir: ${env.name}/${hydra:runtime.choices.curriculum}/seed=${seed}
   launcher:
-    _target_: hydra._internal.core_plugins.basic_launcher.BasicLauncher
+    _target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
+    n_jobs: 2
+    backend: null
+    prefer: processes
+    require: null
+    verbose: 0
+    timeout: null
+    pre_dispatch: 2*n_jobs
+    batch_size: auto
+    temp_folder: null
+    max_nbytes: null
+    mmap_mode: r
+  job:
+    env_set:
+      OMP_NUM_THREADS: '1'
+      MKL_NUM_THREADS: '1'
+      OPENBLAS_NUM_THREADS: '1'
+    name: cli
+    chdir: false
+    override_dirname: curriculum=vds_light,env=maze_b,logger=csv,seed=1,trainer.n_epochs=30,trainer.progress_bar=False,viz.every=10,viz.grid=25
+    id: cli_7
+    num: 7
+    config_name: config
+    env_copy: []
+    config:
+      override_dirname:
+        kv_sep: '='
+        item_sep: ','
+        exclude_keys: []
   sweeper:
     _target_: hydra._internal.core_plugins.basic_sweeper.BasicSweeper
     max_batch_size: null
@@ -110,35 +138,23 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.sweep.dir=/tmp/maze_sweep
+    - hydra/launcher=parallel
+    - hydra.launcher.n_jobs=2
+    - hydra.sweep.dir=/work/maze_sweep/runs
     - hydra.mode=MULTIRUN
     task:
     - env=maze_b
     - curriculum=vds_light
     - seed=1
-    - trainer.n_epochs=15
-    - viz.every=5
+    - trainer.n_epochs=30
+    - viz.every=10
     - viz.grid=25
     - logger=csv
     - trainer.progress_bar=False
-  job:
-    name: cli
-    chdir: false
-    override_dirname: curriculum=vds_light,env=maze_b,logger=csv,seed=1,trainer.n_epochs=15,trainer.progress_bar=False,viz.every=5,viz.grid=25
-    id: '5'
-    num: 5
-    config_name: config
-    env_set: {}
-    env_copy: []
-    config:
-      override_dirname:
-        kv_sep: '='
-        item_sep: ','
-        exclude_keys: []
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /work/maze_sweep
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -149,7 +165,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /tmp/maze_sweep/maze_b/vds_light/seed=1
+    output_dir: /work/maze_sweep/runs/maze_b/vds_light/seed=1
     choices:
       experiment: null
       debug: null
@@ -164,6 +180,6 @@ hydra:
       hydra/hydra_help: default
       hydra/help: default
       hydra/sweeper: basic
-      hydra/launcher: basic
+      hydra/launcher: parallel
       hydra/output: default
   verbose: false
