@@ -71,6 +71,8 @@ def test_semantic_errors(compose, tmp_path):
         Trainer(compose(["debug=smoke", "algo.her.relabel_probability=1.5"]), tmp_path)
     with pytest.raises(ConfigError, match="exceeds algo.buffer_size"):
         Trainer(compose(["debug=smoke", "algo.batch_size=20000"]), tmp_path)
+    with pytest.raises(ConfigError, match="set env.workers=false for the mazes"):
+        Trainer(compose(["debug=smoke", "env=maze_a", "env.workers=true"]), tmp_path)
 
 
 def test_device_choice():
