@@ -9,7 +9,10 @@ from vds_torchrl.trainers.trainer import Trainer
 
 @pytest.mark.slow
 def test_fetch_push_her_reaches_half_success_by_250k_steps(compose, tmp_path):
-    """HER, Baselines schedule, 2 envs: eval success >= 0.5 by 250k env steps (50 epochs)."""
+    """HER, Baselines schedule, 2 envs: eval success >= 0.5 by 250k env steps (50 epochs).
+
+    The foundation issue's target, not met yet: seed 0 stays at 0.0-0.2 (docs/results/README.md).
+    """
     cfg = compose(["env=fetch_push", "logger=csv", "trainer.n_epochs=50", "trainer.progress_bar=false", "seed=0"])
     history = Trainer(cfg, tmp_path).train()
     assert history[-1]["env_steps"] == 250_000
