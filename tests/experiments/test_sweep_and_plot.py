@@ -116,3 +116,14 @@ def test_vds_plot_on_the_sweep(sweep, tmp_path):
         assert float(row["final_ci_low"]) <= float(row["final_success"]) <= float(row["final_ci_high"])
     md = (out_dir / "summary.md").read_text()
     assert md.count("\n| Maze") == len(groups) and "steps to 0.5" in md
+
+
+def test_joblib_jobs_can_run_worker_process_envs(tmp_path):
+    # inside a loky job the default multiprocessing context is loky's: the env workers must not use it
+    pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
+    root = tmp_path / "sweep"
+    cmd = [*vds_train(), "-m", "env=fetch_reach", "env.workers=true", "seed=0,1", *FAST, "logger=none"]
+    cmd += ["hydra/launcher=parallel", "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={root}"]
+    out = run(cmd, offline_env(tmp_path / "env"), timeout=400, cwd=tmp_path)
+    assert out.returncode == 0, (out.stdout[-3000:], out.stderr[-3000:])
+    assert len(list(root.rglob("metrics.jsonl"))) == 2

@@ -10,6 +10,7 @@ Use it when simulation, not the update, is the bottleneck (Hand envs, many cores
 from __future__ import annotations
 
 import functools
+import multiprocessing
 import os
 import signal
 
@@ -18,6 +19,21 @@ from torchrl.envs import ParallelEnv
 
 from vds_torchrl.envs.robotics import RoboticsGoalEnv
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+
+
+def _start_method() -> str:
+    """The process start method for the env workers: the interpreter's own, unless a launcher replaced it.
+
+    Inside a joblib (loky) sweep job the default context is loky's: its pickler cannot carry
+    ParallelEnv's shared-memory buffers, and a "spawn" child would try to restore that context
+    and fail, so such jobs fork their env workers (spawn where fork does not exist).
+    """
+    current = multiprocessing.get_start_method(allow_none=True)
+    if current in multiprocessing.get_all_start_methods():
+        return current
+    if current is None:
+        return multiprocessing.get_context().get_start_method()
+    return "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
 
 
 def _worker_env(env_id: str, *, parent_pid: int, **kwargs) -> RoboticsGoalEnv:
@@ -71,7 +87,7 @@ class WorkerGoalEnv(ParallelEnv):
             "keys": keys,
         }
         probe.close()
-        super().__init__(num_envs, make_worker_env, device=device, mp_start_method=mp_start_method)
+        super().__init__(num_envs, make_worker_env, device=device, mp_start_method=mp_start_method or _start_method())
         self.__dict__.update(meta)  # plain attributes: ParallelEnv.__getattr__ would dispatch them
 
     @property
