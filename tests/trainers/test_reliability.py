@@ -39,6 +39,23 @@ def cli(*args: str, **kw) -> list[str]:
     return [sys.executable, "-m", "vds_torchrl.cli", *args]
 
 
+def wait_for_first_epoch(run_dir, timeout: float = 300) -> None:
+    """Block until the run in ``run_dir`` has written its first complete metrics line."""
+    metrics = run_dir / "metrics.jsonl"
+    deadline = time.time() + timeout
+    while time.time() < deadline and not (metrics.exists() and metrics.read_text().count("\n") >= 1):
+        time.sleep(0.05)
+
+
+def resume(run_dir, log_dir, env) -> subprocess.CompletedProcess:
+    """``vds-train resume=<run_dir>`` to the end; Hydra's own log folder goes to ``log_dir``."""
+    out = subprocess.run(
+        cli(f"resume={run_dir}", f"hydra.run.dir={log_dir}"), env=env, capture_output=True, text=True, timeout=600
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out
+
+
 def read_metrics(run_dir) -> list[dict]:
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     return [{k: v for k, v in r.items() if not k.startswith("time/")} for r in rows]
@@ -74,23 +91,12 @@ def test_kill9_mid_epoch_then_resume_gives_same_metrics(tmp_path):
     proc = subprocess.Popen(
         cli(*LONG_TINY, f"hydra.run.dir={run_dir}"), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
-    metrics = run_dir / "metrics.jsonl"
-    deadline = time.time() + 300
-    while time.time() < deadline and not (metrics.exists() and metrics.read_text().count("\n") >= 1):
-        time.sleep(0.05)
+    wait_for_first_epoch(run_dir)
     time.sleep(0.4)  # well inside epoch 2
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert read_metrics(run_dir)[0]["epoch"] == 1
-    out = subprocess.run(
-        cli(f"resume={run_dir}", f"hydra.run.dir={tmp_path / 'resume_log'}"),
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert "resumed at epoch" in out.stdout
+    assert "resumed at epoch" in resume(run_dir, tmp_path / "resume_log", env).stdout
     assert read_metrics(run_dir) == read_metrics(ref_dir)
 
 
@@ -104,24 +110,14 @@ def test_sigterm_writes_checkpoint_and_resume_finishes(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    metrics = run_dir / "metrics.jsonl"
-    deadline = time.time() + 300
-    while time.time() < deadline and not metrics.exists():
-        time.sleep(0.05)
+    wait_for_first_epoch(run_dir)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 3, err[-2000:]
     assert "resume=" in err
     state = load_checkpoint(run_dir / "checkpoint.pt")
     assert state["epoch"] >= 1
-    out = subprocess.run(
-        cli(f"resume={run_dir}", f"hydra.run.dir={tmp_path / 'log'}"),
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
+    resume(run_dir, tmp_path / "log", env)
     assert [m["epoch"] for m in read_metrics(run_dir)] == [1, 2, 3]
 
 
@@ -137,9 +133,7 @@ def test_ctrl_c_with_worker_envs_checkpoints_and_leaves_no_process(tmp_path):
         text=True,
         start_new_session=True,  # its own process group, like a terminal job
     )
-    deadline = time.time() + 300
-    while time.time() < deadline and not (run_dir / "metrics.jsonl").exists():
-        time.sleep(0.05)
+    wait_for_first_epoch(run_dir)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 3, err[-2000:]
