@@ -81,7 +81,6 @@ class RoboticsGoalEnv(EnvBase):
         self.keys = keys
         # unbatched (batch_size []) is the worker-process form: ParallelEnv stacks workers to [num_envs]
         super().__init__(device=device, batch_size=torch.Size([num_envs] if batched else []))
-        self._num_sims = num_envs
         space = made[0].observation_space
         obs_dim = space["observation"].shape[0]
         goal_dim = space["desired_goal"].shape[0]
@@ -125,7 +124,7 @@ class RoboticsGoalEnv(EnvBase):
 
     @property
     def num_envs(self) -> int:
-        return self._num_sims
+        return len(self._sims)
 
     @property
     def simulators(self) -> list:
@@ -147,8 +146,8 @@ class RoboticsGoalEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         k = self.keys
-        actions = tensordict.get(k.action).detach().cpu().reshape(self._num_sims, -1).numpy().astype(np.float64)
-        goals = tensordict.get(k.desired_goal).detach().cpu().reshape(self._num_sims, -1).numpy().astype(np.float64)
+        actions = tensordict.get(k.action).detach().cpu().reshape(self.num_envs, -1).numpy().astype(np.float64)
+        goals = tensordict.get(k.desired_goal).detach().cpu().reshape(self.num_envs, -1).numpy().astype(np.float64)
         obs, rewards, success = [], np.empty(self.num_envs, np.float32), np.empty(self.num_envs, bool)
         for i, sim in enumerate(self._sims):
             sim.goal = goals[i].copy()  # goal-override contract (see module docstring)
@@ -200,7 +199,7 @@ class RoboticsGoalEnv(EnvBase):
         gripper position). Hand: the env's own ``_sample_goal`` called ``n`` times, with a
         separate random stream swapped in so proposing never shifts the env's goal sequence.
         """
-        out = np.empty((self._num_sims, n, self.goal_dim), dtype=np.float64)
+        out = np.empty((self.num_envs, n, self.goal_dim), dtype=np.float64)
         rng = self._candidate_rng
         for i, sim in enumerate(self._sims):
             if hasattr(sim, "initial_gripper_xpos") and hasattr(sim, "target_range"):
