@@ -35,8 +35,14 @@ def test_maze_a_her_learns(compose, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_fetch_push_vds_her_curve(compose, tmp_path, seed):
-    """VDS+HER on FetchPush for the same 250k steps as the HER curve; prints the curve for the issue note."""
-    cfg = compose(["env=fetch_push", "curriculum=vds", "logger=csv", "trainer.progress_bar=false", f"seed={seed}"])
+    """VDS+HER on FetchPush for the same 250k steps as the HER curve; prints the curve for the issue note.
+
+    ``vds_light`` (the released code's 256 x 40 ensemble schedule) is what docs/results/fetch_push measured;
+    ``curriculum=vds`` (the paper's 1000 x 100) is about 4x slower on a CPU.
+    """
+    cfg = compose(
+        ["env=fetch_push", "curriculum=vds_light", "logger=csv", "trainer.progress_bar=false", f"seed={seed}"]
+    )
     history = Trainer(cfg, tmp_path).train()
     print([(h["env_steps"], h["eval/success_rate"]) for h in history])
     assert history[-1]["env_steps"] == 250_000
