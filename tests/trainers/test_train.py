@@ -16,6 +16,7 @@ REQUIRED_METRICS = {
     "epoch",
     "env_steps",
     "eval/success_rate",
+    "eval/success_at_start",
     "train/success_rate",
     "train/loss_actor",
     "train/loss_critic",
@@ -67,6 +68,20 @@ def test_same_seed_same_metrics(compose, tiny, tmp_path):
     runs = [Trainer(compose([*tiny, "env=maze_a", "seed=3"]), tmp_path / str(i)).train()[0] for i in range(2)]
     strip = [{k: v for k, v in r.items() if not k.startswith("time/")} for r in runs]
     assert strip[0] == strip[1]
+
+
+def test_success_at_start_is_what_a_still_policy_scores(compose, tiny, tmp_path):
+    """FetchPush with zero actions: the object never moves, so last-step success equals the share
+    of eval goals already met at reset (~0.09 of them), the floor any learnt policy must beat."""
+    from tensordict.nn import TensorDictModule
+
+    trainer = Trainer(compose([*tiny, "env=fetch_push", "trainer.n_test_rollouts=30", "seed=0"]), tmp_path)
+    act_dim, keys = trainer.base_env.action_dim, trainer.keys
+    trainer.agent.policy = TensorDictModule(
+        lambda obs: torch.zeros(*obs.shape[:-1], act_dim), in_keys=[keys.observation], out_keys=[keys.action]
+    )
+    success, at_start = trainer.evaluate()
+    assert 0.0 < at_start < 0.3 and success == at_start, (success, at_start)
 
 
 def test_fetch_reach_learns(compose, tmp_path):

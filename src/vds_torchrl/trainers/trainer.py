@@ -226,14 +226,24 @@ class Trainer:
         return rollout
 
     @torch.no_grad()
-    def evaluate(self) -> float:
-        """Last-step success of deterministic rollouts on the env's own uniform goals."""
-        successes = []
+    def evaluate(self) -> tuple[float, float]:
+        """Last-step success of deterministic rollouts on the env's own uniform goals.
+
+        Also returns the share of those goals already met at the first step (FetchPush: ~0.09
+        of its goals lie within 5 cm of the object at reset), the score of a policy that does nothing.
+        """
+        successes, at_start = [], []
         for _ in range(self.cfg.trainer.n_test_rollouts):
             r = self.eval_env.rollout(self.T, self.agent.policy, break_when_any_done=False)
             successes.append(r.get(("next", self.keys.is_success))[:, -1].double())
+            first = r[:, 0]
+            at_start.append(
+                self.eval_env.family.success(first.get(self.keys.achieved_goal), first.get(self.keys.desired_goal))
+                .reshape(-1)
+                .double()
+            )
         # float64: 18/20 must read 0.9, not 0.8999999761
-        return torch.cat(successes).mean().item()
+        return torch.cat(successes).mean().item(), torch.cat(at_start).mean().item()
 
     def store(self, rollout: TensorDictBase) -> None:
         """Store whole episodes, then update the normaliser as Baselines does (on HER samples of them)."""
@@ -288,13 +298,14 @@ class Trainer:
 
     def finish_epoch(self, progress: EpochProgress, t_epoch: float) -> dict[str, float]:
         t_eval = time.perf_counter()
-        eval_success = self.evaluate()
+        eval_success, eval_success_at_start = self.evaluate()
         t_end = time.perf_counter()
         self.epoch += 1
         metrics: dict[str, float] = {
             "epoch": self.epoch,
             "env_steps": self.env_steps,
             "eval/success_rate": eval_success,
+            "eval/success_at_start": eval_success_at_start,
             "train/success_rate": float(np.mean(progress.train_success)) if progress.train_success else float("nan"),
         }
         metrics.update({k: progress.sums[k] / max(1, progress.counts[k]) for k in progress.sums})
