@@ -42,6 +42,7 @@ import torch
 from tensordict import TensorDict
 
 from vds_torchrl.trainers.checkpoint import rng_state, set_rng_state
+from vds_torchrl.trainers.evaluate import load_trainer
 
 __all__ = [
     "FIGURE_NAME",
@@ -470,28 +471,6 @@ def render_goal_figures(trainer, out_dir: str | Path, epoch: int, grid: int = 41
         return [plot_fetch_maps(fetch_goal_maps(trainer, grid * grid), path, f"{title} · top-down (x, y)")]
     log.debug("no goal-space figure for %s (only mazes and Fetch tasks have one)", cfg.env.id)
     return []
-
-
-def load_trainer(target: str | Path, run_dir: str | Path, device: str | None = "cpu"):
-    """A :class:`Trainer` rebuilt from a checkpoint's own config, with its state loaded.
-
-    ``run_dir`` is a scratch folder: the trainer may write there (memory-mapped replay),
-    and ``Trainer.resume_from`` is avoided on purpose, because it truncates the metric files
-    of the run folder it is given.
-    """
-    from omegaconf import OmegaConf
-
-    from vds_torchrl.trainers.checkpoint import load_checkpoint, resolve_checkpoint
-    from vds_torchrl.trainers.trainer import Trainer
-
-    state = load_checkpoint(resolve_checkpoint(target))
-    cfg = OmegaConf.create(state["config"])
-    cfg.logger.backend = "none"
-    if device is not None:
-        cfg.device = device
-    trainer = Trainer(cfg, run_dir)
-    trainer.load_state_dict(state)
-    return trainer
 
 
 def build_parser() -> argparse.ArgumentParser:

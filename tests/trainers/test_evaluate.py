@@ -1,0 +1,37 @@
+"""vds-eval: a checkpoint's policy, evaluated on seeded uniform goals."""
+
+from __future__ import annotations
+
+import json
+
+from vds_torchrl.trainers.evaluate import evaluate_checkpoint, main
+from vds_torchrl.trainers.trainer import Trainer
+
+
+def test_checkpoint_scores_what_the_live_policy_scores(compose, tiny, tmp_path):
+    """Same eval seed, same goals: the reloaded policy (networks and normaliser) matches the trained one."""
+    trainer = Trainer(compose([*tiny, "env=fetch_push", "seed=4"]), tmp_path / "run")
+    trainer.train()
+    trainer.eval_env.set_seed(11)
+    trainer.cfg.trainer.n_test_rollouts = 5
+    live = trainer.evaluate()
+    trainer.close()
+
+    result = evaluate_checkpoint(tmp_path / "run", episodes=9, seed=11)  # 5 rollouts of 2 envs
+    assert result["episodes"] == 10 and result["epoch"] == 1 and result["env_steps"] == trainer.env_steps
+    assert (result["eval/success_rate"], result["eval/success_at_start"]) == live
+    assert evaluate_checkpoint(tmp_path / "run", episodes=9, seed=11) == result
+
+
+def test_cli_reports_bad_checkpoints_and_keeps_going(compose, tiny, tmp_path, capsys):
+    Trainer(compose([*tiny, "seed=1"]), tmp_path / "run").train()
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes((tmp_path / "run" / "checkpoint.pt").read_bytes()[:1000])
+    out = tmp_path / "eval.json"
+
+    status = main([str(broken), str(tmp_path / "run"), "--episodes", "4", "--json", str(out)])
+
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 1 and len(err) == 1 and "broken.pt" in err[0] and "Traceback" not in err[0]
+    rows = json.loads(out.read_text())
+    assert len(rows) == 1 and rows[0]["episodes"] == 4 and 0.0 <= rows[0]["eval/success_rate"] <= 1.0
