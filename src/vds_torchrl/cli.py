@@ -8,7 +8,7 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from vds_torchrl.config import register_configs
 
@@ -30,7 +30,13 @@ register_configs()
 @hydra.main(version_base="1.3", config_path=config_dir(), config_name="config")
 def train(cfg: DictConfig) -> float:
     """Train one run; returns the final eval success rate (for Hydra sweepers)."""
-    from vds_torchrl.trainers.checkpoint import FILENAME, CheckpointError, load_checkpoint, resolve_checkpoint
+    from vds_torchrl.trainers.checkpoint import (
+        FILENAME,
+        CheckpointError,
+        checkpoint_config,
+        load_checkpoint,
+        resolve_checkpoint,
+    )
     from vds_torchrl.trainers.trainer import ConfigError, Interrupted, NonFiniteError, Trainer
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
@@ -42,7 +48,7 @@ def train(cfg: DictConfig) -> float:
             # continue the original run in its own folder with its own config
             checkpoint = resolve_checkpoint(cfg.resume)
             run_dir = checkpoint.parent
-            cfg = OmegaConf.create(load_checkpoint(checkpoint)["config"])
+            cfg = checkpoint_config(load_checkpoint(checkpoint), checkpoint)
         trainer = Trainer(cfg, run_dir)
         if checkpoint is not None:
             trainer.resume_from(checkpoint)

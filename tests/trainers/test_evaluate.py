@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from vds_torchrl.trainers.evaluate import evaluate_checkpoint, main
 from vds_torchrl.trainers.trainer import Trainer
 
@@ -35,3 +37,28 @@ def test_cli_reports_bad_checkpoints_and_keeps_going(compose, tiny, tmp_path, ca
     assert status == 1 and len(err) == 1 and "broken.pt" in err[0] and "Traceback" not in err[0]
     rows = json.loads(out.read_text())
     assert len(rows) == 1 and rows[0]["episodes"] == 4 and 0.0 <= rows[0]["eval/success_rate"] <= 1.0
+
+
+def test_config_of_an_older_checkpoint_gets_todays_defaults(compose, tiny, tmp_path):
+    """A checkpoint written before a config key existed still loads (the key takes its default);
+    one whose config holds a key this version does not know is refused in one line."""
+    from omegaconf import OmegaConf
+
+    from vds_torchrl.trainers.checkpoint import CheckpointError, load_checkpoint, save_atomic
+
+    Trainer(compose([*tiny, "seed=2"]), tmp_path / "run").train()
+    state = load_checkpoint(tmp_path / "run" / "checkpoint.pt")
+    state.pop("format")
+    saved = OmegaConf.create(state["config"])
+
+    older = OmegaConf.to_container(saved)
+    del older["env"]["workers"]  # added to the schema after the first checkpoints were written
+    save_atomic({**state, "config": OmegaConf.to_yaml(older)}, tmp_path / "older.pt")
+    assert evaluate_checkpoint(tmp_path / "older.pt", episodes=2)["epoch"] == 1
+
+    alien = OmegaConf.to_container(saved)
+    alien["algo"]["batch_sise"] = 3
+    save_atomic({**state, "config": OmegaConf.to_yaml(alien)}, tmp_path / "alien.pt")
+    with pytest.raises(CheckpointError, match=r"alien\.pt: its config does not fit this version") as err:
+        evaluate_checkpoint(tmp_path / "alien.pt", episodes=2)
+    assert "\n" not in str(err.value)

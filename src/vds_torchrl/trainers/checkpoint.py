@@ -74,6 +74,27 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     return state
 
 
+def checkpoint_config(state: dict[str, Any], path: str | Path):
+    """The run config saved in a checkpoint, laid over today's schema.
+
+    Keys added to the schema since the checkpoint was written get their defaults (a run from an
+    older version still resumes and evaluates); a saved key the schema no longer knows is refused.
+    """
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from vds_torchrl.config import Config
+
+    try:
+        return OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.create(state["config"]))
+    except (OmegaConfBaseException, KeyError) as err:
+        first = str(err).splitlines()[0][:160] if str(err) else type(err).__name__
+        raise CheckpointError(
+            f"{path}: its config does not fit this version of vds_torchrl ({first}); "
+            "evaluate or resume it with the version that wrote it"
+        ) from None
+
+
 # ---------------------------------------------------------------------- RNG state as tensors
 def rng_state() -> dict[str, Any]:
     """torch, numpy and python global RNG states, encoded with tensors and ints only."""

@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from vds_torchrl.trainers.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint
+from vds_torchrl.trainers.checkpoint import CheckpointError, checkpoint_config, load_checkpoint, resolve_checkpoint
 
 
 def load_trainer(target: str | Path, run_dir: str | Path, device: str | None = "cpu"):
@@ -27,12 +27,11 @@ def load_trainer(target: str | Path, run_dir: str | Path, device: str | None = "
     and ``Trainer.resume_from`` is avoided on purpose, because it truncates the metric files
     of the run folder it is given.
     """
-    from omegaconf import OmegaConf
-
     from vds_torchrl.trainers.trainer import Trainer
 
-    state = load_checkpoint(resolve_checkpoint(target))
-    cfg = OmegaConf.create(state["config"])
+    path = resolve_checkpoint(target)
+    state = load_checkpoint(path)
+    cfg = checkpoint_config(state, path)
     cfg.logger.backend = "none"
     if device is not None:
         cfg.device = device
