@@ -134,12 +134,12 @@ def test_swept_overrides_become_lines_and_line_keys(tmp_path):
         steps=[5000, 10000],
         her=False,
         env_id="FetchPush-v4",
-        overrides=["curriculum.ensemble_size=2", "trainer.n_epochs=2"],
+        overrides=["curriculum.ensemble_size=2", "trainer.n_epochs=2", "viz.every=10"],
         subdir="fetch_push/vds_noher/seed=0",
     )
     assert pr.main([str(root), "--out", str(tmp_path / "a")]) == 0
     rows = read_summary(tmp_path / "a")
-    # the constant override (trainer.n_epochs) and hydra.* are not part of the line label
+    # the constant override (trainer.n_epochs), hydra.* and viz.* are not part of the line label
     assert set(rows) == {"VDS+HER ensemble_size=2", "VDS+HER ensemble_size=5", "VDS ensemble_size=2"}
     assert rows["VDS+HER ensemble_size=5"]["seeds"] == "2" and rows["VDS+HER ensemble_size=5"]["task"] == "FetchPush"
     assert float(rows["VDS+HER ensemble_size=5"]["final_success"]) == pytest.approx(1.0)

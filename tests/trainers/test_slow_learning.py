@@ -11,7 +11,8 @@ from vds_torchrl.trainers.trainer import Trainer
 def test_fetch_push_her_reaches_half_success_by_250k_steps(compose, tmp_path):
     """HER, Baselines schedule, 2 envs: eval success >= 0.5 by 250k env steps (50 epochs).
 
-    The foundation issue's target, not met yet: seed 0 stays at 0.0-0.2 (docs/results/README.md).
+    The foundation issue's target, not met: seeds 0 and 1 stay at the do-nothing floor (0.07 and 0.09
+    on 500 goals at 250k, against 0.068 met at reset; docs/results/README.md).
     """
     cfg = compose(["env=fetch_push", "logger=csv", "trainer.n_epochs=50", "trainer.progress_bar=false", "seed=0"])
     history = Trainer(cfg, tmp_path).train()
@@ -37,7 +38,8 @@ def test_maze_a_her_learns(compose, tmp_path):
 def test_fetch_push_vds_her_curve(compose, tmp_path, seed):
     """VDS+HER on FetchPush for the same 250k steps as the HER curve; prints the curve for the issue note.
 
-    ``vds_light`` (the released code's 256 x 40 ensemble schedule) is what docs/results/fetch_push measured;
+    ``vds_light`` (the released code's 256 x 40 ensemble schedule) is what docs/results/fetch_push measured
+    (final policy on 500 goals: seed 0 0.35, seed 1 0.13);
     ``curriculum=vds`` (the paper's 1000 x 100) is about 4x slower on a CPU.
     """
     cfg = compose(

@@ -75,7 +75,8 @@ IGNORED_OVERRIDES = {
     "trainer.num_threads",
     "trainer.checkpoint_every",
 }
-IGNORED_PREFIXES = ("hydra.", "hydra/", "logger.", "env.")
+# viz.*: figures restore every RNG stream they touch, so they cannot change a curve
+IGNORED_PREFIXES = ("hydra.", "hydra/", "logger.", "env.", "viz.")
 
 
 @dataclass
