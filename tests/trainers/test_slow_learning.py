@@ -40,7 +40,7 @@ def test_fetch_push_vds_her_curve(compose, tmp_path, seed):
 
     ``vds_light`` (the released code's 256 x 40 ensemble schedule) is what docs/results/fetch_push measured
     (final policy on 500 goals: seed 0 0.35, seed 1 0.13);
-    ``curriculum=vds`` (the paper's 1000 x 100) is about 4x slower on a CPU.
+    ``curriculum=vds`` (the paper's 1000 x 100) is about 5x slower on a CPU (benchmarks/vds_overhead.py).
     """
     cfg = compose(
         ["env=fetch_push", "curriculum=vds_light", "logger=csv", "trainer.progress_bar=false", f"seed={seed}"]

@@ -236,12 +236,8 @@ class Trainer:
         for _ in range(self.cfg.trainer.n_test_rollouts):
             r = self.eval_env.rollout(self.T, self.agent.policy, break_when_any_done=False)
             successes.append(r.get(("next", self.keys.is_success))[:, -1].double())
-            first = r[:, 0]
-            at_start.append(
-                self.eval_env.family.success(first.get(self.keys.achieved_goal), first.get(self.keys.desired_goal))
-                .reshape(-1)
-                .double()
-            )
+            achieved, desired = r.get(self.keys.achieved_goal)[:, 0], r.get(self.keys.desired_goal)[:, 0]
+            at_start.append(self.eval_env.family.success(achieved, desired).reshape(-1).double())
         # float64: 18/20 must read 0.9, not 0.8999999761
         return torch.cat(successes).mean().item(), torch.cat(at_start).mean().item()
 
