@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import errno
 import json
 import os
@@ -16,6 +17,7 @@ import torch
 
 from vds_torchrl.trainers import checkpoint as ckpt
 from vds_torchrl.trainers.checkpoint import CheckpointError, load_checkpoint
+from vds_torchrl.trainers.metrics import read_metrics_csv
 from vds_torchrl.trainers.trainer import NonFiniteError, Trainer
 
 # a maze run long enough to be killed in the middle of an epoch (~1-2 s per epoch)
@@ -157,6 +159,47 @@ def test_resume_auto_in_existing_folder(compose, tmp_path):
     assert again.returncode == 0, again.stderr[-2000:]
     assert "resumed at epoch 1" in again.stdout
     assert [m["epoch"] for m in read_metrics(tmp_path)] == [1, 2]
+
+
+def resume_in_place(compose, overrides, run_dir) -> None:
+    trainer = Trainer(compose(overrides), run_dir)
+    trainer.resume_from(run_dir / "checkpoint.pt")
+    trainer.train()
+    trainer.close()
+
+
+def test_resumed_runs_keep_one_csv_header(compose, tiny, tmp_path):
+    """Two resumes with logger=csv: one header and one row per epoch (a second resume used to crash)."""
+    base = [*tiny, "env=maze_a", "logger=csv"]
+    trainer = Trainer(compose(base), tmp_path)
+    trainer.train()
+    trainer.close()
+    for n_epochs in (2, 3):
+        resume_in_place(compose, [*base, f"trainer.n_epochs={n_epochs}"], tmp_path)
+    lines = (tmp_path / "metrics.csv").read_text().splitlines()
+    assert lines.count(lines[0]) == 1
+    assert [float(r["epoch"]) for r in read_metrics_csv(tmp_path / "metrics.csv")[1]] == [1, 2, 3]
+
+
+def test_csv_of_an_earlier_version_is_mended_on_resume(compose, tiny, tmp_path):
+    """An earlier version's file: rows under a header without a newer column, then a resume's second header."""
+    base = [*tiny, "env=maze_a", "logger=csv"]
+    trainer = Trainer(compose(base), tmp_path)
+    trainer.train()
+    trainer.close()
+    path = tmp_path / "metrics.csv"
+    with path.open(newline="") as f:
+        header, first = list(csv.reader(f))
+    newer = header.index("eval/success_at_start")
+    narrow = [[c for i, c in enumerate(row) if i != newer] for row in (header, first)]
+    with path.open("w", newline="") as f:
+        csv.writer(f).writerows([*narrow, header])
+    resume_in_place(compose, [*base, "trainer.n_epochs=2"], tmp_path)
+    fields, rows = read_metrics_csv(path)
+    assert sorted(fields) == sorted(header) and path.read_text().count("eval/success_at_start") == 1
+    assert [float(r["epoch"]) for r in rows] == [1, 2]
+    assert rows[0]["eval/success_at_start"] == "" and rows[1]["eval/success_at_start"] != ""
+    assert rows[0]["eval/success_rate"] == first[header.index("eval/success_rate")]
 
 
 class _Payload:

@@ -228,14 +228,10 @@ class MetricsWriter:
                 + "\n"
             )
         if self.csv_path is not None:
-            new = self._csv_fields is None
-            if new:
-                self._csv_fields = list(clean)
+            if self._csv_fields is None:
+                self._csv_fields = self._adopt_csv(list(clean))
             with self.csv_path.open("a", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=self._csv_fields, extrasaction="ignore")
-                if new:
-                    w.writeheader()
-                w.writerow(clean)
+                csv_writer(f, self._csv_fields).writerow(clean)
         if self.wandb_run is not None:
             try:
                 self.wandb_logger.log_metrics(clean, override_global_step=True)
@@ -243,6 +239,18 @@ class MetricsWriter:
                 sync = f"; `wandb sync {self.wandb_dir}` uploads what was logged" if self.wandb_dir else ""
                 self._warn(f"wandb logging failed ({err}); continuing with local files{sync}")
                 self.wandb_run = None
+
+    def _adopt_csv(self, fields: list[str]) -> list[str]:
+        """Columns to append under: an existing file's (a resumed run), widened by any new key.
+
+        Without this a resumed run would write a second header mid-file; a key added since the
+        file was started (a newer version) widens the header and leaves old rows' cells empty.
+        """
+        old_fields, rows = read_metrics_csv(self.csv_path)
+        wider = old_fields + [k for k in fields if k not in old_fields]
+        # once per process: rewriting also drops the repeated headers of files from earlier versions
+        write_metrics_csv(self.csv_path, wider, rows)
+        return wider
 
     def log_images(self, images: dict[str, Path], step: int) -> None:
         """Log image files to wandb as ``wandb.Image`` under ``viz/<name>``, at ``env_steps = step``.
@@ -284,3 +292,44 @@ class MetricsWriter:
                 dirs = " ".join(str(p) for p in parts) if len(parts) > 1 else str(where)
                 print(f"vds-train: wandb offline run in {where}; upload it with `wandb sync {dirs}`", flush=True)
         self.wandb_run = None
+
+
+def read_metrics_csv(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    """Columns and rows of a ``metrics.csv`` (empty if missing), mending files of earlier versions.
+
+    Resumed runs of earlier versions wrote a header again at each resume, with the columns of
+    the version that resumed. A row holding ``epoch`` is such a header: the rows after it follow
+    its columns, and the columns returned are the union, in order of appearance.
+    """
+    path = Path(path)
+    if not path.exists():
+        return [], []
+    fields: list[str] = []
+    header: list[str] = []
+    rows = []
+    with path.open(newline="") as f:
+        for row in csv.reader(f):
+            if not row:
+                continue
+            if not header or "epoch" in row:
+                header = row
+                fields += [k for k in row if k not in fields]
+            else:
+                rows.append(dict(zip(header, row)))
+    return fields, rows
+
+
+def csv_writer(f, fields: list[str]) -> csv.DictWriter:
+    """The one CSV dialect of metric files: csv's default (RFC 4180), unknown keys ignored, gaps empty."""
+    return csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+
+
+def write_metrics_csv(path: Path, fields: list[str], rows: list[dict[str, str]]) -> None:
+    """Write header and rows atomically (a crash leaves the old file whole)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv_writer(f, fields)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)

@@ -37,7 +37,7 @@ from vds_torchrl.trainers.checkpoint import (
     save_atomic,
     set_rng_state,
 )
-from vds_torchrl.trainers.metrics import MetricsWriter
+from vds_torchrl.trainers.metrics import MetricsWriter, read_metrics_csv, write_metrics_csv
 
 log = logging.getLogger(__name__)
 
@@ -530,15 +530,9 @@ def truncate_metric_files(run_dir: Path, epoch: int) -> None:
         tmp.write_text("".join(line + "\n" for line in keep))
         tmp.replace(jsonl)
     csv_path = Path(run_dir) / "metrics.csv"
-    if csv_path.exists():
-        lines = csv_path.read_text().splitlines()
-        if lines:
-            header, rows = lines[0], lines[1:]
-            col = header.split(",").index("epoch") if "epoch" in header.split(",") else 0
-            rows = [r for r in rows if r and float(r.split(",")[col]) <= epoch]
-            tmp = csv_path.with_name(csv_path.name + ".tmp")
-            tmp.write_text("\n".join([header, *rows]) + "\n")
-            tmp.replace(csv_path)
+    fields, rows = read_metrics_csv(csv_path)
+    if fields:
+        write_metrics_csv(csv_path, fields, [r for r in rows if float(r.get("epoch") or 0) <= epoch])
 
 
 def _install_signal_handlers(handler):
