@@ -12,7 +12,8 @@ def test_fetch_push_her_reaches_half_success_by_250k_steps(compose, tmp_path):
     """HER, Baselines schedule, 2 envs: eval success >= 0.5 by 250k env steps (50 epochs).
 
     The foundation issue's target, not met: seeds 0 and 1 stay at the do-nothing floor (0.07 and 0.09
-    on 500 goals at 250k, against 0.068 met at reset; docs/results/README.md).
+    on 500 goals at 250k, against 0.068 met at reset). Continued to 500k they leave it late, seed 1
+    from ~400k: 0.12 and 0.35 on the same goals at 500k (docs/results/README.md).
     """
     cfg = compose(["env=fetch_push", "logger=csv", "trainer.n_epochs=50", "trainer.progress_bar=false", "seed=0"])
     history = Trainer(cfg, tmp_path).train()
