@@ -333,3 +333,21 @@ def write_metrics_csv(path: Path, fields: list[str], rows: list[dict[str, str]])
         w.writeheader()
         w.writerows(rows)
     os.replace(tmp, path)
+
+
+def truncate_metric_files(run_dir: Path, epoch: int) -> None:
+    """Drop metric lines of epochs after ``epoch`` (they are redone on resume)."""
+    jsonl = Path(run_dir) / "metrics.jsonl"
+    if jsonl.exists():
+        keep = [
+            line
+            for line in jsonl.read_text().splitlines()
+            if line.strip() and json.loads(line).get("epoch", 0) <= epoch
+        ]
+        tmp = jsonl.with_name(jsonl.name + ".tmp")
+        tmp.write_text("".join(line + "\n" for line in keep))
+        tmp.replace(jsonl)
+    csv_path = Path(run_dir) / "metrics.csv"
+    fields, rows = read_metrics_csv(csv_path)
+    if fields:
+        write_metrics_csv(csv_path, fields, [r for r in rows if float(r.get("epoch") or 0) <= epoch])

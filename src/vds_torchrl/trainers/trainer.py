@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import random
@@ -37,7 +36,7 @@ from vds_torchrl.trainers.checkpoint import (
     save_atomic,
     set_rng_state,
 )
-from vds_torchrl.trainers.metrics import MetricsWriter, read_metrics_csv, write_metrics_csv
+from vds_torchrl.trainers.metrics import MetricsWriter, truncate_metric_files
 
 log = logging.getLogger(__name__)
 
@@ -515,24 +514,6 @@ class Interrupted(RuntimeError):
 
 class NonFiniteError(RuntimeError):
     """A loss or value became NaN/inf; the message names it and the epoch."""
-
-
-def truncate_metric_files(run_dir: Path, epoch: int) -> None:
-    """Drop metric lines of epochs after ``epoch`` (they are redone on resume)."""
-    jsonl = Path(run_dir) / "metrics.jsonl"
-    if jsonl.exists():
-        keep = [
-            line
-            for line in jsonl.read_text().splitlines()
-            if line.strip() and json.loads(line).get("epoch", 0) <= epoch
-        ]
-        tmp = jsonl.with_name(jsonl.name + ".tmp")
-        tmp.write_text("".join(line + "\n" for line in keep))
-        tmp.replace(jsonl)
-    csv_path = Path(run_dir) / "metrics.csv"
-    fields, rows = read_metrics_csv(csv_path)
-    if fields:
-        write_metrics_csv(csv_path, fields, [r for r in rows if float(r.get("epoch") or 0) <= epoch])
 
 
 def _install_signal_handlers(handler):
