@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -18,7 +17,6 @@ import torch
 from tensordict import TensorDict
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
 
 
 def main() -> None:
@@ -27,9 +25,9 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "checkpoint.json"))
     args = parser.parse_args()
     os.environ.setdefault("RL_WARNINGS", "0")
-    from conftest import compose_config
+    from vds_torchrl.config import compose_config
+    from vds_torchrl.trainers import Trainer
     from vds_torchrl.trainers.checkpoint import load_checkpoint
-    from vds_torchrl.trainers.trainer import Trainer
 
     n_transitions = 200_000 if args.quick else 1_000_000
     cfg = compose_config(["env=fetch_push", "logger=none", f"algo.buffer_size={n_transitions}"])

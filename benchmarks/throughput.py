@@ -113,13 +113,9 @@ def load_average() -> float | None:
 
 # ---------------------------------------------------------------------------- ours
 def make_trainer(run_dir: str, n_cycles: int, device: str, threads: int | None, seed: int = 0):
-    from hydra import compose, initialize_config_dir
+    from vds_torchrl.config import compose_config
+    from vds_torchrl.trainers import Trainer
 
-    from vds_torchrl.cli import config_dir
-    from vds_torchrl.config import register_configs
-    from vds_torchrl.trainers.trainer import Trainer
-
-    register_configs()
     overrides = [
         "env=fetch_push",
         "algo=ddpg_her",
@@ -136,9 +132,8 @@ def make_trainer(run_dir: str, n_cycles: int, device: str, threads: int | None, 
     ]
     if threads:
         overrides.append(f"trainer.num_threads={threads}")
-    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
-        cfg = compose("config", overrides=overrides)
-    return Trainer(cfg, run_dir)
+    # no callbacks: the loop's side jobs (checkpoints, progress bar) are not what is timed
+    return Trainer(compose_config(overrides), run_dir, callbacks=[])
 
 
 def instrument(trainer) -> Timers:
@@ -166,7 +161,7 @@ def trainer_round(trainer, timers: Timers, n_cycles: int) -> dict[str, float]:
     trainer.n_cycles = n_cycles
     before = timers.snapshot()
     with Clock() as clock:
-        m = trainer.train_epoch()
+        m = trainer.train(epochs=1)[-1]
     d = diff(timers.snapshot(), before)
     cycles_s = m["time/collect_s"] + m["time/update_s"] + m["time/curriculum_s"]
     cycles_cpu = clock.cpu - d.get("cpu_evaluate", 0.0)
@@ -325,7 +320,7 @@ def profile_cycles(trainer, n_cycles: int, top: int = 15) -> list[dict[str, obje
     trainer.n_cycles = n_cycles
     prof = cProfile.Profile()
     prof.enable()
-    trainer.train_epoch()
+    trainer.train(epochs=1)[-1]
     prof.disable()
     stats = pstats.Stats(prof)
     total = sum(v[2] for v in stats.stats.values())
@@ -374,7 +369,7 @@ def main() -> None:
 
     run_dir = tempfile.mkdtemp(prefix="vds_throughput_")
     trainer = make_trainer(run_dir, n_cycles=2 if args.quick else 3, device=args.device, threads=args.threads)
-    trainer.train_epoch()  # warm-up: fills the buffer past one batch, first updates
+    trainer.train(epochs=1)[-1]  # warm-up: fills the buffer past one batch, first updates
     timers = instrument(trainer)
     trainer_round(trainer, timers, 1)  # warm the wrappers
 

@@ -54,16 +54,9 @@ RESULTS = Path(__file__).resolve().parent / "results" / "vds_overhead.json"
 
 
 def compose_cfg(curriculum: str, overrides: list[str]):
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+    from vds_torchrl.config import compose_config
 
-    from vds_torchrl.cli import config_dir
-    from vds_torchrl.config import register_configs
-
-    register_configs()
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
-        return compose("config", overrides=[f"env={ENV_NAME}", f"curriculum={curriculum}", "logger=none", *overrides])
+    return compose_config([f"env={ENV_NAME}", f"curriculum={curriculum}", "logger=none", *overrides])
 
 
 # ---------------------------------------------------------------------------- proposal
@@ -127,12 +120,12 @@ def bench_proposal(n_calls: int) -> dict:
     from vds_torchrl.envs.factory import make_env
     from vds_torchrl.keys import DEFAULT_KEYS as K
     from vds_torchrl.modules.ensemble import EnsembleQFunction
-    from vds_torchrl.trainers.trainer import build_agent
+    from vds_torchrl.trainers.builders import make_agent
 
     torch.manual_seed(0)
     cfg = compose_cfg("vds", ["device=cpu"])
     env = make_env(ENV_ID, num_envs=NUM_ENVS, seed=0)
-    agent = build_agent(env, cfg, 0.98, torch.device("cpu"))
+    agent = make_agent(cfg, env, 0.98, torch.device("cpu"))
     a = cfg.algo
     ensemble = EnsembleQFunction(
         env.observation_dim, env.goal_dim, env.action_dim, env.max_action, MEMBERS, a.hidden, a.layers
@@ -187,7 +180,7 @@ def bench_proposal(n_calls: int) -> dict:
 
 # ---------------------------------------------------------------------------- epoch time
 def make_trainer(curriculum: str, run_dir: str, n_cycles: int, threads: int | None, extra: list[str]):
-    from vds_torchrl.trainers.trainer import Trainer
+    from vds_torchrl.trainers import Trainer
 
     overrides = [
         *extra,
@@ -219,7 +212,7 @@ def bench_epochs(
     with tempfile.TemporaryDirectory() as tmp:
         trainers = {k: make_trainer(c, os.path.join(tmp, k), n_cycles, threads, extra[k]) for k, c in names.items()}
         for t in trainers.values() if warmup else ():  # warm-up round (first-call costs, buffer fill)
-            t.train_epoch()
+            t.train(epochs=1)[-1]
         cycle_s: dict[str, list[float]] = {k: [] for k in trainers}
         eval_s: dict[str, list[float]] = {k: [] for k in trainers}
         parts: dict[str, dict[str, list[float]]] = {
@@ -227,7 +220,7 @@ def bench_epochs(
         }
         for _ in range(rounds):
             for k, t in trainers.items():
-                m = t.train_epoch()
+                m = t.train(epochs=1)[-1]
                 m["time/curriculum_s"] *= scale[k]
                 c = m["time/collect_s"] + m["time/update_s"] + m["time/curriculum_s"]
                 cycle_s[k].append(c / n_cycles)

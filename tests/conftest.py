@@ -1,4 +1,4 @@
-"""Shared fixtures: Hydra config composition and a tiny-run override set."""
+"""Shared fixtures: Hydra config composition (the package's own helper) and a tiny-run override set."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ import warnings
 
 import pytest
 import torch
+
+from vds_torchrl.config import compose_config
 
 # one intra-op thread per process: tests start subprocesses side by side on 2 cores, and
 # oversubscribed OpenMP threads slow small-network updates ~10x
@@ -19,20 +21,6 @@ torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 
 # a run of a few seconds on any env: 1 epoch of 2 cycles with 2 tiny updates
 TINY = ["debug=smoke", "logger=none", "algo.hidden=32"]
-
-
-def compose_config(overrides: list[str] | None = None):
-    """Compose ``conf/config.yaml`` exactly as ``vds-train`` does, without running it."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    from vds_torchrl.cli import config_dir
-    from vds_torchrl.config import register_configs
-
-    register_configs()
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides or []))
 
 
 @pytest.fixture

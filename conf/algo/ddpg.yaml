@@ -1,7 +1,7 @@
 # Plain DDPG: ddpg_her without hindsight relabelling
 defaults:
-  - ddpg_her
+  - ddpg_her  # everything else as DDPG + HER
   - _self_
 
 her:
-  enabled: false
+  enabled: false  # no relabelling: every replayed goal is the episode's own

@@ -1,9 +1,10 @@
 # Value Disagreement Sampling with the paper's settings (SPEC section 3, Appendix D of the paper)
 defaults:
-  - curriculum_schema
+  - vds_schema  # the typed schema: CurriculumConfig in src/vds_torchrl/config.py
   - _self_
 
-name: vds
+name: vds  # label in run names, wandb groups and plots
+method: vds  # registry entry (src/vds_torchrl/curriculum/__init__.py)
 ensemble_size: 3  # K value functions, each with its own normaliser and target net
 n_candidates: 1000  # N goals from the env's own distribution scored per reset
 disagreement: identity  # f(std): identity | var | exp | tanh | square | uniform

@@ -1,10 +1,5 @@
-# FetchPickAndPlace-v4: T = 50
+# env=fetch_pick_and_place: its id, T and schedule are the env registry's (src/vds_torchrl/envs/registry.py)
 defaults:
-  - env_schema
+  - fetch_pick_and_place_spec  # name, id, max_episode_steps, n_cycles, n_epochs from the registry
   - _self_
-
-name: fetch_pick_and_place
-id: FetchPickAndPlace-v4
-max_episode_steps: 50
-n_cycles: 50  # cycles per epoch
-n_epochs: 50  # default training length
+# override per task here, e.g. max_episode_steps: 100

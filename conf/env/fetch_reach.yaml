@@ -1,10 +1,5 @@
-# FetchReach-v4: T = 50
+# env=fetch_reach: its id, T and schedule are the env registry's (src/vds_torchrl/envs/registry.py)
 defaults:
-  - env_schema
+  - fetch_reach_spec  # name, id, max_episode_steps, n_cycles, n_epochs from the registry
   - _self_
-
-name: fetch_reach
-id: FetchReach-v4
-max_episode_steps: 50
-n_cycles: 10  # cycles per epoch
-n_epochs: 5  # default training length
+# override per task here, e.g. max_episode_steps: 100

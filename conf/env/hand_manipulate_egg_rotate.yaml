@@ -1,10 +1,5 @@
-# HandManipulateEggRotate-v1: T = 100
+# env=hand_manipulate_egg_rotate: its id, T and schedule are the env registry's (src/vds_torchrl/envs/registry.py)
 defaults:
-  - env_schema
+  - hand_manipulate_egg_rotate_spec  # name, id, max_episode_steps, n_cycles, n_epochs from the registry
   - _self_
-
-name: hand_manipulate_egg_rotate
-id: HandManipulateEggRotate-v1
-max_episode_steps: 100
-n_cycles: 50  # cycles per epoch
-n_epochs: 50  # default training length
+# override per task here, e.g. max_episode_steps: 100

@@ -1,10 +1,5 @@
-# vds_torchrl/MazeA-v0: T = 50
+# env=maze_a: its id, T and schedule are the env registry's (src/vds_torchrl/envs/registry.py)
 defaults:
-  - env_schema
+  - maze_a_spec  # name, id, max_episode_steps, n_cycles, n_epochs from the registry
   - _self_
-
-name: maze_a
-id: vds_torchrl/MazeA-v0
-max_episode_steps: 50
-n_cycles: 10  # cycles per epoch
-n_epochs: 50  # default training length
+# override per task here, e.g. max_episode_steps: 100

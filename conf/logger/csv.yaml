@@ -1,6 +1,6 @@
-# Local files only: metrics.jsonl and metrics.csv in the run folder
+# Local files only: metrics.jsonl and torchrl's CSVLogger files (<run>/csv/scalars/<key>.csv)
 defaults:
   - logger_schema
   - _self_
 
-backend: csv
+backends: [csv]  # torchrl loggers besides metrics.jsonl; logger.backends=[csv,wandb] adds wandb

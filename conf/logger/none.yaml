@@ -3,4 +3,4 @@ defaults:
   - logger_schema
   - _self_
 
-backend: none
+backends: []  # no torchrl logger: metrics.jsonl (always written) is the whole record

@@ -3,6 +3,6 @@ defaults:
   - logger_schema
   - _self_
 
-backend: wandb
-project: vds_torchrl
-mode: offline
+backends: [wandb]  # torchrl loggers besides metrics.jsonl; logger.backends=[csv,wandb] adds the CSV files
+project: vds_torchrl  # wandb project
+mode: offline  # offline | online (falls back to offline if wandb cannot go online) | disabled

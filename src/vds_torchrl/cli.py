@@ -10,26 +10,24 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from vds_torchrl.config import register_configs
+from vds_torchrl.config import config_dir, register_configs
 
 log = logging.getLogger("vds_torchrl")
 
-
-def config_dir() -> str:
-    """``conf/`` shipped inside the wheel, or the repository's ``conf/`` for an editable install."""
-    here = Path(__file__).resolve().parent
-    for candidate in (here / "conf", here.parents[1] / "conf"):
-        if (candidate / "config.yaml").is_file():
-            return str(candidate)
-    raise FileNotFoundError(f"vds_torchrl's conf/ not found next to {here}; reinstall the package")
-
-
 register_configs()
+
+
+def fail(message: str, status: int = 2) -> None:
+    """One line on stderr, no traceback, a non-zero exit status."""
+    print(f"vds-train: error: {message}", file=sys.stderr, flush=True)
+    sys.exit(status)
 
 
 @hydra.main(version_base="1.3", config_path=config_dir(), config_name="config")
 def train(cfg: DictConfig) -> float:
     """Train one run; returns the final eval success rate (for Hydra sweepers)."""
+    from vds_torchrl.errors import ConfigError
+    from vds_torchrl.trainers import Interrupted, NonFiniteError, Trainer
     from vds_torchrl.trainers.checkpoint import (
         FILENAME,
         CheckpointError,
@@ -37,7 +35,7 @@ def train(cfg: DictConfig) -> float:
         load_checkpoint,
         resolve_checkpoint,
     )
-    from vds_torchrl.trainers.trainer import ConfigError, Interrupted, NonFiniteError, Trainer
+    from vds_torchrl.viz.callbacks import run_callbacks
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     checkpoint = None
@@ -49,12 +47,11 @@ def train(cfg: DictConfig) -> float:
             checkpoint = resolve_checkpoint(cfg.resume)
             run_dir = checkpoint.parent
             cfg = checkpoint_config(load_checkpoint(checkpoint), checkpoint)
-        trainer = Trainer(cfg, run_dir)
+        trainer = Trainer(cfg, run_dir, callbacks=run_callbacks(cfg))
         if checkpoint is not None:
             trainer.resume_from(checkpoint)
     except (ConfigError, CheckpointError) as err:
-        print(f"vds-train: error: {err}", file=sys.stderr, flush=True)
-        sys.exit(2)
+        fail(str(err))
     print(
         f"vds-train: run folder {run_dir}" + (f" (resumed at epoch {trainer.epoch})" if checkpoint else ""), flush=True
     )

@@ -2,15 +2,51 @@
 
 Registered in Hydra's ConfigStore as ``<group>_schema``; a yaml file of a group starts
 with ``defaults: [<group>_schema, _self_]``, so a typo or a wrong type in an override
-fails at start with Hydra's own message.
+fails at start with Hydra's own message. Choice fields are Enums (:class:`Device`,
+:class:`Disagreement`); ranges and cross-field rules, which types cannot express, are checked
+once at start by :func:`vds_torchrl.validation.validate_config`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING
+from omegaconf import II, MISSING
+
+
+class Choice(str, Enum):
+    """A config choice: a ``str`` (compares and hashes as its value) that prints as its value.
+
+    OmegaConf returns the member for an Enum-typed field; ``str()``/f-strings/interpolations such
+    as ``${curriculum.disagreement}`` give the plain value (``identity``, not ``Disagreement.identity``).
+    """
+
+    def __str__(self) -> str:
+        return str(self.value)
+
+    __format__ = str.__format__
+
+
+class Device(Choice):
+    """Where the networks and the replay buffer live."""
+
+    auto = "auto"  # CUDA when present, else CPU
+    cpu = "cpu"  # always the CPU
+    cuda = "cuda"  # the current CUDA device (an error where there is none)
+
+
+class Disagreement(Choice):
+    """f: ensemble std -> sampling weight of a candidate goal (keys of curriculum.vds.DISAGREEMENT_FUNCTIONS)."""
+
+    identity = "identity"  # f(s) = s (the paper's default)
+    var = "var"  # f(s) = s^2, the ensemble variance
+    exp = "exp"  # f(s) = exp(s)
+    tanh = "tanh"  # f(s) = tanh(s) (paper Appendix E)
+    square = "square"  # f(s) = s^2 (same number as var)
+    uniform = "uniform"  # f(s) = 1: uniform over the candidates (ablation)
 
 
 @dataclass
@@ -19,16 +55,15 @@ class EnvConfig:
     id: str = MISSING  # gymnasium id (or vds_torchrl/Maze?-v0)
     num_envs: int = 2  # parallel copies; also the rollout batch size per cycle
     workers: bool = False  # step each gymnasium-robotics copy in its own process (torchrl ParallelEnv)
-    max_episode_steps: int | None = None  # T; None: the env's own time limit
-    n_cycles: int = 50  # cycles per epoch for this task (Baselines: 10 for FetchReach)
-    n_epochs: int = 50  # default training length for this task
+    max_episode_steps: int = MISSING  # T, episode length (registry default per task)
+    n_cycles: int = MISSING  # cycles per epoch for this task (Baselines: 10 for FetchReach)
+    n_epochs: int = MISSING  # default training length for this task
 
 
 @dataclass
 class HERConfig:
     enabled: bool = True  # false: plain DDPG (no relabelling)
-    replay_k: float = 4.0  # relabel probability = 1 - 1 / (1 + replay_k)
-    relabel_probability: float | None = None  # overrides replay_k when set
+    replay_k: float = 4.0  # relabelled share of a batch = 1 - 1 / (1 + replay_k) (0.8 for 4)
 
 
 @dataclass
@@ -46,7 +81,7 @@ class ExplorationConfig:
 
 @dataclass
 class AlgoConfig:
-    name: str = "ddpg"  # algorithm name (only DDPG for now)
+    name: str = "ddpg"  # algorithm: a key of the algorithm registry (vds_torchrl.algorithms.ALGORITHMS)
     hidden: int = 256  # units per hidden layer (actor and critic)
     layers: int = 3  # hidden layers
     lr_actor: float = 1e-3  # Adam learning rate of the actor
@@ -59,36 +94,50 @@ class AlgoConfig:
     replay_memory_budget_gb: float = 8.0  # above this the buffer is memory-mapped in the run folder
     batch_size: int = 256  # minibatch size of a DDPG update
     n_batches: int = 40  # DDPG updates per cycle
-    her: HERConfig = field(default_factory=HERConfig)
-    normalizer: NormalizerConfig = field(default_factory=NormalizerConfig)
-    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
+    her: HERConfig = field(default_factory=HERConfig)  # hindsight relabelling of replayed goals
+    normalizer: NormalizerConfig = field(default_factory=NormalizerConfig)  # running mean/std of obs and goals
+    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)  # behaviour-policy noise
 
 
 @dataclass
 class CurriculumConfig:
-    name: str = MISSING  # uniform | vds
+    name: str = MISSING  # label in run names, wandb groups and plots (the preset's name, e.g. vds_light)
+    method: str = MISSING  # curriculum: a key of the curriculum registry (vds_torchrl.curriculum.CURRICULA)
     ensemble_size: int = 3  # K value functions (vds)
     n_candidates: int = 1000  # N candidate goals per proposal (vds)
-    disagreement: str = "identity"  # f: identity | var | exp | tanh | square | uniform (vds)
+    disagreement: Disagreement = Disagreement.identity  # f: identity | var | exp | tanh | square | uniform (vds)
     ensemble_batch_size: int = 1000  # minibatch per member per update (vds)
     ensemble_n_batches: int = 100  # ensemble updates per cycle (vds)
     ensemble_lr: float = 1e-3  # Adam learning rate of each member (vds)
 
 
+class LoggerBackend(str, Enum):
+    """A metrics sink besides ``metrics.jsonl`` (always written): one torchrl logger each."""
+
+    csv = "csv"  # torchrl CSVLogger: <run>/csv/scalars/<key>.csv
+    wandb = "wandb"  # torchrl WandbLogger: <run>/wandb/
+
+
+class WandbMode(str, Enum):
+    offline = "offline"  # local files only; `wandb sync` uploads them later
+    online = "online"  # live sync (falls back to offline when wandb cannot reach its server)
+    disabled = "disabled"  # wandb calls do nothing
+
+
 @dataclass
 class LoggerConfig:
-    backend: str = MISSING  # wandb | csv | none (metrics.jsonl is always written)
+    backends: list[LoggerBackend] = MISSING  # any of csv, wandb ([]: metrics.jsonl only), e.g. [csv,wandb]
     project: str = "vds_torchrl"  # wandb project
     entity: str | None = None  # wandb entity (team or user)
-    mode: str = "offline"  # wandb mode: offline | online | disabled
+    mode: WandbMode = WandbMode.offline  # wandb mode: offline | online | disabled
     group: str | None = None  # wandb group; None: <env>-<curriculum>
     tags: list = field(default_factory=list)  # wandb tags
 
 
 @dataclass
 class TrainerConfig:
-    n_epochs: int | None = None  # epochs; None: env.n_epochs
-    n_cycles: int | None = None  # cycles per epoch; None: env.n_cycles
+    n_epochs: int = II("env.n_epochs")  # epochs of the run (the task's default)
+    n_cycles: int = II("env.n_cycles")  # cycles per epoch (the task's default)
     n_test_rollouts: int = 10  # evaluation rollouts per parallel env per epoch
     progress_bar: bool = True  # tqdm bar with steps/s and success
     checkpoint_every: int = 1  # epochs between checkpoints (0: only at the end)
@@ -103,22 +152,68 @@ class VizConfig:
 
 @dataclass
 class Config:
-    env: EnvConfig = MISSING
-    algo: AlgoConfig = MISSING
-    curriculum: CurriculumConfig = MISSING
-    logger: LoggerConfig = MISSING
-    trainer: TrainerConfig = field(default_factory=TrainerConfig)
-    viz: VizConfig = field(default_factory=VizConfig)
-    seed: int = 0  # seeds torch, numpy, python and the envs
-    device: str = "auto"  # auto | cpu | cuda
+    env: EnvConfig = MISSING  # env=<task> (conf/env/)
+    algo: AlgoConfig = MISSING  # algo=ddpg_her | ddpg (conf/algo/)
+    curriculum: CurriculumConfig = MISSING  # curriculum=uniform | vds | vds_light (conf/curriculum/)
+    logger: LoggerConfig = MISSING  # logger=csv | wandb | none (conf/logger/)
+    trainer: TrainerConfig = MISSING  # the epoch/cycle schedule (conf/trainer/)
+    viz: VizConfig = MISSING  # goal-space figures during training (conf/viz/)
+    seed: int = 0  # seeds torch, numpy, python and the envs (>= 0)
+    device: Device = Device.auto  # auto (CUDA when present) | cpu | cuda
     resume: str | None = None  # run folder or checkpoint to continue; "auto": this run folder's checkpoint if any
 
 
 def register_configs() -> None:
-    """Register the schemas with Hydra's ConfigStore (idempotent)."""
+    """Register the schemas with Hydra's ConfigStore (idempotent), from the component registries.
+
+    Each env entry becomes ``env/<name>_spec`` (id, T and schedule filled in), each algorithm
+    ``algo/<name>_schema`` and each curriculum ``curriculum/<name>_schema``; the yaml files of
+    ``conf/`` start from them.
+    """
+    # imported here, not at the top: the component modules import these schemas
+    from vds_torchrl.algorithms import ALGORITHMS
+    from vds_torchrl.curriculum import CURRICULA
+    from vds_torchrl.envs.registry import ENVS
+
     cs = ConfigStore.instance()
     cs.store(name="config_schema", node=Config)
     cs.store(group="env", name="env_schema", node=EnvConfig)
-    cs.store(group="algo", name="algo_schema", node=AlgoConfig)
-    cs.store(group="curriculum", name="curriculum_schema", node=CurriculumConfig)
+    for name, spec in ENVS.items():
+        node = EnvConfig(
+            name=name,
+            id=spec.id,
+            max_episode_steps=spec.max_episode_steps,
+            n_cycles=spec.n_cycles,
+            n_epochs=spec.n_epochs,
+        )
+        cs.store(group="env", name=f"{name}_spec", node=node)
+    for name, spec in ALGORITHMS.items():
+        cs.store(group="algo", name=f"{name}_schema", node=spec.schema(name=name))
+    for name, spec in CURRICULA.items():
+        cs.store(group="curriculum", name=f"{name}_schema", node=spec.schema(name=name, method=name))
     cs.store(group="logger", name="logger_schema", node=LoggerConfig)
+    cs.store(group="trainer", name="trainer_schema", node=TrainerConfig)
+    cs.store(group="viz", name="viz_schema", node=VizConfig)
+
+
+def config_dir() -> str:
+    """``conf/`` shipped inside the wheel, or the repository's ``conf/`` for an editable install."""
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "conf", here.parents[1] / "conf"):
+        if (candidate / "config.yaml").is_file():
+            return str(candidate)
+    raise FileNotFoundError(f"vds_torchrl's conf/ not found next to {here}; reinstall the package")
+
+
+def compose_config(overrides: list[str] | None = None):
+    """Compose ``conf/config.yaml`` with ``overrides`` exactly as ``vds-train`` does, without running it.
+
+    The one compose helper of the tests, the benchmarks and notebooks.
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides or []))

@@ -16,7 +16,6 @@ from vds_torchrl.curriculum.vds import (
     VDSCurriculum,
     VDSGoalTransform,
     goal_probabilities,
-    make_vds_curriculum,
     value_disagreement,
 )
 from vds_torchrl.envs.factory import make_env
@@ -286,21 +285,23 @@ def test_candidates_follow_the_env_goal_distribution(tiny_policy, tiny_ensemble)
 
 # ---------------------------------------------------------------------- config + trainer
 def test_presets_and_validation(compose) -> None:
+    from hydra.errors import HydraException
+
+    from vds_torchrl.errors import ConfigError
+    from vds_torchrl.validation import validate_config
+
     paper = compose(["curriculum=vds"]).curriculum
     assert (paper.name, paper.ensemble_size, paper.n_candidates, paper.disagreement) == ("vds", 3, 1000, "identity")
     assert (paper.ensemble_batch_size, paper.ensemble_n_batches, paper.ensemble_lr) == (1000, 100, 1e-3)
     light = compose(["curriculum=vds_light"]).curriculum
-    assert (light.name, light.ensemble_batch_size, light.ensemble_n_batches) == ("vds", 256, 40)
-    env = make_env(MAZE, num_envs=2)
-    for override, match in [
-        ("curriculum.ensemble_size=1", "ensemble_size"),
-        ("curriculum.n_candidates=0", "n_candidates"),
-        ("curriculum.disagreement=median", "disagreement"),
-        ("curriculum.ensemble_lr=0", "ensemble_lr"),
-    ]:
-        cfg = compose(["curriculum=vds", override])
-        with pytest.raises(ValueError, match=match):
-            make_vds_curriculum(cfg, env=env, agent=None, replay=None, gamma=0.98, device="cpu")
+    assert (light.name, light.ensemble_batch_size, light.ensemble_n_batches) == ("vds_light", 256, 40)
+    # the ranges are checked at start by the schema layer, not by the builder
+    for override in ["curriculum.ensemble_size=1", "curriculum.n_candidates=0", "curriculum.ensemble_lr=0"]:
+        key = override.split("=")[0]
+        with pytest.raises(ConfigError, match=f"^{key}="):
+            validate_config(compose(["curriculum=vds", override]))
+    with pytest.raises(HydraException, match="disagreement"):  # not a Disagreement: refused by Hydra
+        compose(["curriculum=vds", "curriculum.disagreement=median"])
 
 
 @pytest.mark.parametrize(
@@ -331,7 +332,7 @@ def test_ablation_experiments_sweep_5_seeds(name: str, swept: str) -> None:
 
 
 def _trainer(compose, tmp_path, overrides):
-    from vds_torchrl.trainers.trainer import Trainer
+    from vds_torchrl.trainers import Trainer
 
     return Trainer(compose(SMOKE_MAZE + overrides), tmp_path)
 
@@ -413,7 +414,7 @@ def test_vds_run_resumes_exactly_mid_epoch(compose, tmp_path) -> None:
 
 def test_vds_run_with_worker_process_envs_resumes_exactly(compose, tmp_path) -> None:
     # config alone moves the simulators into worker processes; the proposals still reach them
-    from vds_torchrl.trainers.trainer import Trainer
+    from vds_torchrl.trainers import Trainer
 
     cfg = compose(
         SMOKE_MAZE[1:]

@@ -12,17 +12,17 @@ import numpy as np
 import pytest
 import torch
 
-from vds_torchrl.envs.factory import ROBOTICS_IDS
 from vds_torchrl.envs.families import (
     DistanceThresholdFamily,
     GoalFamily,
     HandManipulateFamily,
     family_from_gym_env,
 )
+from vds_torchrl.envs.registry import ENVS, EnvFamily
 
 gymnasium.register_envs(gymnasium_robotics)
 
-ENV_IDS = list(ROBOTICS_IDS)
+ENV_IDS = [spec.id for _, spec in ENVS.items() if spec.family is EnvFamily.robotics]
 N_SAMPLES = 2048
 N_RESETS = 4
 

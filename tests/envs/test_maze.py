@@ -310,3 +310,14 @@ def test_gym_ids() -> None:
         td[K.action] = torch.from_numpy(a)[None]
         tobs = tenv.step(td)["next", K.observation][0].numpy()
         np.testing.assert_array_equal(gobs["observation"], tobs)
+
+
+def test_import_vds_torchrl_alone_registers_the_maze_ids() -> None:
+    """A fresh interpreter: ``import vds_torchrl`` and nothing else makes ``gym.make`` work."""
+    import subprocess
+    import sys
+
+    code = "import gymnasium as gym, vds_torchrl; e = gym.make('vds_torchrl/MazeA-v0'); print(e.reset(seed=0)[0]['observation'])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    np.testing.assert_allclose(np.array(out.stdout.strip()[1:-1].split(), float), MazeFamily("A").start.numpy())

@@ -147,6 +147,36 @@ def test_swept_overrides_become_lines_and_line_keys(tmp_path):
     assert set(read_summary(tmp_path / "b")) == {"enabled=True", "enabled=False"}
 
 
+def test_tasks_follow_the_env_registry(tmp_path):
+    """Rows and panels follow ``ENVS`` (matched by env name or id); envs it does not know come last, by name."""
+    from vds_torchrl.envs.registry import ENVS
+
+    root = tmp_path / "sweep"
+    envs = {
+        "maze_a": ENVS["maze_a"].id,
+        "zeta_custom": "Zeta-v0",
+        "fetch_push": ENVS["fetch_push"].id,
+        "alpha_custom": "Alpha-v0",
+        "slide_renamed": ENVS["fetch_slide"].id,  # a known id under another name
+        "hand_reach": ENVS["hand_reach"].id,
+        "fetch_reach": ENVS["fetch_reach"].id,
+    }
+    for env, env_id in envs.items():
+        make_run(root, env, "vds", 0, [0.5, 0.5], steps=[10, 20], env_id=env_id)
+    assert pr.main([str(root), "--out", str(tmp_path / "o"), "--n-boot", "10", "--formats", "png"]) == 0
+    with (tmp_path / "o" / "summary.csv").open() as f:
+        order = [row["env"] for row in csv.DictReader(f)]
+    assert order == [
+        "fetch_reach",
+        "fetch_push",
+        "slide_renamed",
+        "hand_reach",
+        "maze_a",
+        "alpha_custom",
+        "zeta_custom",
+    ]
+
+
 def test_run_without_hydra_files_uses_the_folder_layout(tmp_path):
     d = tmp_path / "sweep" / "maze_b" / "uniform" / "seed=4"
     d.mkdir(parents=True)

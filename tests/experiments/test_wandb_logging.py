@@ -14,9 +14,23 @@ import pytest
 from exp_helpers import FAST, offline_env, run, vds_train
 from omegaconf import OmegaConf
 
-from vds_torchrl.trainers.metrics import MetricsWriter, wandb_conventions
+from vds_torchrl.config import LoggerConfig
+from vds_torchrl.trainers.metrics import make_metrics_sink, wandb_conventions, wandb_kwargs
 
 pytest.importorskip("wandb")
+
+
+def run_cfg(backends, **logger):
+    """A run config with what the sink reads (the trainer is not needed): the logger group is the real schema."""
+    return OmegaConf.create(
+        {
+            "env": {"name": "maze_b"},
+            "curriculum": {"name": "vds"},
+            "algo": {"her": {"enabled": False}},
+            "seed": 2,
+            "logger": OmegaConf.structured(LoggerConfig(backends=backends, **logger)),
+        }
+    )
 
 
 def one_run(tmp_path, *overrides, **env_extra):
@@ -31,9 +45,10 @@ def one_run(tmp_path, *overrides, **env_extra):
 
 
 def test_offline_run_keeps_the_resolved_config(tmp_path):
-    run_dir, out = one_run(tmp_path, "seed=7", "logger.tags=[smoke]")
+    run_dir, out = one_run(tmp_path, "seed=7", "logger.tags=[smoke]", "logger.backends=[csv,wandb]")
     assert out.returncode == 0, out.stderr[-3000:]
-    assert len((run_dir / "metrics.jsonl").read_text().splitlines()) == 1 and (run_dir / "metrics.csv").is_file()
+    assert len((run_dir / "metrics.jsonl").read_text().splitlines()) == 1
+    assert len((run_dir / "csv" / "scalars" / "eval" / "success_rate.csv").read_text().splitlines()) == 1
     offline = list((run_dir / "wandb").glob("offline-run-*"))
     assert len(offline) == 1 and list(offline[0].glob("run-*.wandb"))
     cfg = OmegaConf.load(offline[0] / "files" / "resolved_config.yaml")
@@ -62,57 +77,61 @@ def test_wandb_that_cannot_start_at_all_leaves_local_files(tmp_path, monkeypatch
 
     monkeypatch.setattr(loggers, "WandbLogger", broken)
     with caplog.at_level(logging.WARNING):
-        writer = MetricsWriter(tmp_path, "wandb", {"name": "r", "project": "p", "mode": "online"})
-    assert writer.wandb_run is None
+        sink = make_metrics_sink(run_cfg(["csv", "wandb"], mode="online"), tmp_path)
+    assert sink.wandb_run is None and sink.wandb_run_id is None and list(sink.loggers) == ["csv"]
     assert "wandb could not start" in caplog.text and "no network" in caplog.text
-    writer.log({"epoch": 1, "env_steps": 10, "eval/success_rate": 0.5, "train/x": float("nan")})
-    writer.close()
+    sink.log({"epoch": 1, "env_steps": 10, "eval/success_rate": 0.5, "train/x": float("nan")})
+    sink.close()
     assert json.loads((tmp_path / "metrics.jsonl").read_text()) == {
         "epoch": 1,
         "env_steps": 10,
         "eval/success_rate": 0.5,
         "train/x": None,
     }
-    assert (tmp_path / "metrics.csv").read_text().splitlines()[0] == "epoch,env_steps,eval/success_rate,train/x"
+    scalars = tmp_path / "csv" / "scalars"
+    assert (scalars / "eval" / "success_rate.csv").read_text() == "10,0.5\n"  # step = env_steps
+    assert (scalars / "train" / "x.csv").read_text() == "10,nan\n"
 
 
 def test_conventions_name_group_tags_job_type(tmp_path, monkeypatch):
     """In-process offline run: the run object carries the conventions; WANDB_MODE is left as it was."""
-    import wandb
-
     for key, sub in (("WANDB_CONFIG_DIR", "cfg"), ("WANDB_CACHE_DIR", "cache"), ("WANDB_DATA_DIR", "data")):
         monkeypatch.setenv(key, str(tmp_path / sub))
     monkeypatch.setenv("WANDB_BASE_URL", "http://127.0.0.1:9")
     monkeypatch.delenv("WANDB_API_KEY", raising=False)
     monkeypatch.setenv("WANDB_MODE", "offline")
-    config = {
-        "env": {"name": "maze_b"},
-        "curriculum": {"name": "vds"},
-        "algo": {"her": {"enabled": False}},
-        "logger": {"group": None},
-        "seed": 2,
-    }
-    kwargs = {
-        "name": "maze_b-vds-seed2",
-        "project": "vds_test",
-        "mode": "offline",
-        "group": "maze_b-vds",
-        "tags": ["mine"],
-        "config": config,
-        "settings": wandb.Settings(console="off", init_timeout=30),
-    }
-    writer = MetricsWriter(tmp_path, "wandb", kwargs)
+    monkeypatch.setenv("WANDB_CONSOLE", "off")
+    cfg = run_cfg(["wandb"], project="vds_test", tags=["mine"])
+    sink = make_metrics_sink(cfg, tmp_path, wandb_run_id="vdstest1")
     try:
-        r = writer.wandb_run
-        assert r is not None and writer.wandb_mode == "offline"
+        r = sink.wandb_run
+        assert r is not None and sink.wandb_mode == "offline" and sink.wandb_run_id == "vdstest1"
         assert (r.name, r.group, r.job_type, r.project) == ("maze_b-vds-seed2", "maze_b-vds", "train", "vds_test")
         assert set(r.tags) == {"mine", "maze_b", "vds", "no_her"}
         assert r.config["seed"] == 2 and r.config["curriculum"]["name"] == "vds"
-        writer.log({"epoch": 1, "env_steps": 100, "eval/success_rate": 0.25, "time/epoch_s": 1.0})
-        assert (writer.wandb_dir / "files" / "resolved_config.yaml").is_file()
+        assert r.config["logger"]["backends"] == ["wandb"] and r.config["logger"]["mode"] == "offline"  # enums as str
+        sink.log({"epoch": 1, "env_steps": 100, "eval/success_rate": 0.25, "time/epoch_s": 1.0})
+        assert (sink.wandb_dir / "files" / "resolved_config.yaml").is_file()
+        assert not (tmp_path / "csv").exists()  # csv only when asked for
     finally:
-        writer.close()
+        sink.close()
     assert os.environ["WANDB_MODE"] == "offline"  # torchrl's process-wide "dryrun" was undone
+
+
+def test_wandb_kwargs_of_a_run_config():
+    cfg = run_cfg(["wandb"], group="mine", mode="online")
+    kw = wandb_kwargs(cfg, "abc")
+    assert (kw["name"], kw["group"], kw["mode"], kw["id"], kw["job_type"]) == (
+        "maze_b-vds-seed2",
+        "mine",
+        "online",
+        "abc",
+        "train",
+    )
+    assert "id" not in wandb_kwargs(run_cfg(["wandb"]))
+    assert wandb_kwargs(run_cfg(["wandb"]))["group"] == "maze_b-vds"
+    with pytest.raises(ValueError, match="unknown logger.backends"):
+        make_metrics_sink(OmegaConf.create({"logger": {"backends": ["tensorboard"]}}), "unused")
 
 
 def test_conventions_without_hydra():

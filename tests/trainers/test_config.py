@@ -1,18 +1,47 @@
-"""Config composition and start-up validation."""
+"""Config composition, the typed choices and the start-up validation (schema layer)."""
 
 from __future__ import annotations
 
+import dataclasses
+import os
+import subprocess
+import sys
+import typing
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
 from hydra.errors import HydraException
 from omegaconf.errors import OmegaConfBaseException
 
-from vds_torchrl.cli import config_dir
-from vds_torchrl.envs.factory import SUPPORTED_IDS
-from vds_torchrl.trainers.trainer import ConfigError, Trainer, relabel_probability, resolve_device
+from vds_torchrl.algorithms import ALGORITHMS
+from vds_torchrl.config import (
+    AlgoConfig,
+    Config,
+    CurriculumConfig,
+    Device,
+    Disagreement,
+    EnvConfig,
+    HERConfig,
+    TrainerConfig,
+    VizConfig,
+    compose_config,
+    config_dir,
+)
+from vds_torchrl.curriculum import CURRICULA
+from vds_torchrl.curriculum.vds import DISAGREEMENT_FUNCTIONS
+from vds_torchrl.envs.factory import make_env
+from vds_torchrl.envs.registry import ENVS
+from vds_torchrl.errors import ConfigError
+from vds_torchrl.trainers import Trainer
+from vds_torchrl.trainers.builders import relabel_probability, resolve_device
+from vds_torchrl.validation import RULES, validate_config
 
-ENV_CHOICES = sorted(p.stem for p in (Path(config_dir()) / "env").glob("*.yaml"))
+CONF = Path(config_dir())
+ENV_CHOICES = sorted(p.stem for p in (CONF / "env").glob("*.yaml"))
+ALGO_CHOICES = sorted(p.stem for p in (CONF / "algo").glob("*.yaml"))
+CURRICULUM_CHOICES = sorted(p.stem for p in (CONF / "curriculum").glob("*.yaml"))
+EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
 REQUIRED = {
     "fetch_reach",
     "fetch_push",
@@ -33,53 +62,264 @@ REQUIRED = {
 }
 
 
-def test_all_env_choices_exist():
+# ---------------------------------------------------------------------- composition
+def test_env_choices_are_the_registry():
     assert REQUIRED <= set(ENV_CHOICES)
+    assert set(ENV_CHOICES) == set(ENVS.names())
 
 
 @pytest.mark.parametrize("env", ENV_CHOICES)
-def test_every_env_choice_composes(compose, env):
-    cfg = compose([f"env={env}"])
-    assert cfg.env.name == env and cfg.env.id in SUPPORTED_IDS
+def test_every_env_choice_composes_and_validates(env):
+    cfg = compose_config([f"env={env}"])
+    validate_config(cfg)
+    assert cfg.env.name == env and cfg.env.id == ENVS[env].id
     assert cfg.algo.polyak == 0.95 and cfg.algo.batch_size == 256 and cfg.algo.n_batches == 40
     assert cfg.env.max_episode_steps == (100 if env.startswith("hand_manipulate") else 50)
+    assert (cfg.trainer.n_epochs, cfg.trainer.n_cycles) == (ENVS[env].n_epochs, ENVS[env].n_cycles)
 
 
-def test_paper_defaults(compose):
-    cfg = compose([])
+@pytest.mark.parametrize("algo", ALGO_CHOICES)
+@pytest.mark.parametrize("curriculum", CURRICULUM_CHOICES)
+@pytest.mark.parametrize("debug", [[], ["debug=smoke"]])
+def test_every_preset_is_valid(algo, curriculum, debug):
+    validate_config(compose_config([f"algo={algo}", f"curriculum={curriculum}", *debug]))
+
+
+@pytest.mark.parametrize("experiment", EXPERIMENTS)
+def test_every_experiment_is_valid(experiment):
+    validate_config(compose_config([f"experiment={experiment}"]))
+
+
+def test_paper_defaults():
+    cfg = compose_config([])
     a = cfg.algo
     assert (a.hidden, a.layers, a.lr_actor, a.lr_critic, a.buffer_size) == (256, 3, 1e-3, 1e-3, 1_000_000)
     assert (a.action_l2, a.clip_return, a.her.replay_k) == (1.0, True, 4)
     assert (a.exploration.random_eps, a.exploration.noise_eps) == (0.3, 0.2)
     assert (a.normalizer.eps, a.normalizer.clip, a.normalizer.clip_obs) == (0.01, 5.0, 200.0)
     assert cfg.env.n_cycles == 10 and cfg.env.num_envs == 2 and cfg.trainer.n_test_rollouts == 10
+    assert cfg.device is Device.auto
     assert relabel_probability(a.her) == pytest.approx(0.8)
+    assert relabel_probability(compose_config(["algo.her.replay_k=0"]).algo.her) == 0.0
+    assert relabel_probability(compose_config(["algo=ddpg"]).algo.her) == 0.0
 
 
+# ---------------------------------------------------------------------- Hydra's own refusals
 @pytest.mark.parametrize(
-    "override", ["algo.batchsize=3", "algo.batch_size=abc", "env=fetch_reech", "trainer.n_epochs=1.5", "curriculum=foo"]
+    "override",
+    [
+        "algo.batch_sise=3",
+        "algo.batch_size=abc",
+        "env=fetch_reech",
+        "trainer.n_epochs=1.5",
+        "curriculum=foo",
+        "curriculum.disagreement=foo",
+        "device=gpu",
+    ],
 )
-def test_bad_overrides_fail_at_start(compose, override):
+def test_wrong_keys_types_and_choices_fail_at_compose(override):
     with pytest.raises((HydraException, OmegaConfBaseException)):
-        compose([override])
+        compose_config([override])
 
 
-def test_semantic_errors(compose, tmp_path):
-    with pytest.raises(ConfigError, match="unknown env id 'FetchFoo-v1'"):
-        Trainer(compose(["debug=smoke", "env.id=FetchFoo-v1"]), tmp_path)
-    with pytest.raises(ConfigError, match="relabel probability 1.5 is outside"):
-        Trainer(compose(["debug=smoke", "algo.her.relabel_probability=1.5"]), tmp_path)
-    with pytest.raises(ConfigError, match="exceeds algo.buffer_size"):
-        Trainer(compose(["debug=smoke", "algo.batch_size=20000"]), tmp_path)
-    with pytest.raises(ConfigError, match="set env.workers=false for the mazes"):
-        Trainer(compose(["debug=smoke", "env=maze_a", "env.workers=true"]), tmp_path)
+# ---------------------------------------------------------------------- validate_config
+BAD = [
+    # (overrides, the key the error names)
+    (["algo.batch_size=-5"], "algo.batch_size"),
+    (["algo.batch_size=2000000"], "algo.batch_size"),
+    (["debug=smoke", "algo.batch_size=20000"], "algo.batch_size"),
+    (["env.num_envs=0"], "env.num_envs"),
+    (["env.max_episode_steps=0"], "env.max_episode_steps"),
+    (["env.n_cycles=0"], "env.n_cycles"),
+    (["env.n_epochs=0"], "env.n_epochs"),
+    (["env.id=FetchFoo-v1"], "env.id"),
+    (["seed=-1"], "seed"),
+    (["algo.name=td3"], "algo.name"),
+    (["algo.hidden=0"], "algo.hidden"),
+    (["algo.layers=0"], "algo.layers"),
+    (["algo.lr_actor=0"], "algo.lr_actor"),
+    (["algo.lr_critic=-1e-3"], "algo.lr_critic"),
+    (["algo.lr_actor=nan"], "algo.lr_actor"),
+    (["algo.polyak=1.5"], "algo.polyak"),
+    (["algo.polyak=1"], "algo.polyak"),
+    (["algo.polyak=0"], "algo.polyak"),
+    (["algo.gamma=1"], "algo.gamma"),
+    (["algo.gamma=0"], "algo.gamma"),
+    (["algo.action_l2=-1"], "algo.action_l2"),
+    (["algo.buffer_size=0"], "algo.buffer_size"),
+    (["algo.replay_memory_budget_gb=-1"], "algo.replay_memory_budget_gb"),
+    (["algo.n_batches=0"], "algo.n_batches"),
+    (["algo.her.replay_k=-1"], "algo.her.replay_k"),
+    (["algo.her.replay_k=-0.5"], "algo.her.replay_k"),
+    (["algo.normalizer.eps=0"], "algo.normalizer.eps"),
+    (["algo.normalizer.clip=0"], "algo.normalizer.clip"),
+    (["algo.normalizer.clip_obs=-1"], "algo.normalizer.clip_obs"),
+    (["algo.exploration.random_eps=1.1"], "algo.exploration.random_eps"),
+    (["algo.exploration.noise_eps=-0.1"], "algo.exploration.noise_eps"),
+    (["curriculum.method=foo"], "curriculum.method"),
+    (["curriculum=vds", "curriculum.ensemble_size=1"], "curriculum.ensemble_size"),
+    (["curriculum=vds", "curriculum.n_candidates=0"], "curriculum.n_candidates"),
+    (["curriculum=vds_light", "curriculum.ensemble_batch_size=0"], "curriculum.ensemble_batch_size"),
+    (["curriculum=vds", "curriculum.ensemble_n_batches=-1"], "curriculum.ensemble_n_batches"),
+    (["curriculum=vds", "curriculum.ensemble_lr=0"], "curriculum.ensemble_lr"),
+    (["trainer.n_epochs=0"], "trainer.n_epochs"),
+    (["trainer.n_cycles=0"], "trainer.n_cycles"),
+    (["trainer.n_test_rollouts=0"], "trainer.n_test_rollouts"),
+    (["trainer.checkpoint_every=-1"], "trainer.checkpoint_every"),
+    (["trainer.num_threads=0"], "trainer.num_threads"),
+    (["viz.every=-1"], "viz.every"),
+    (["viz.grid=1"], "viz.grid"),
+]
 
 
-def test_device_choice():
-    assert resolve_device("cpu").type == "cpu"
-    assert resolve_device("auto").type in ("cpu", "cuda")
+@pytest.mark.parametrize(("overrides", "key"), BAD, ids=[" ".join(o) for o, _ in BAD])
+def test_validate_config_refuses(overrides, key):
+    with pytest.raises(ConfigError) as err:
+        validate_config(compose_config(overrides))
+    message = str(err.value)
+    assert message.startswith(f"{key}=") and ": set " in message and "\n" not in message
+
+
+def test_validate_config_messages():
+    def message(overrides):
+        with pytest.raises(ConfigError) as err:
+            validate_config(compose_config(overrides))
+        return str(err.value)
+
+    assert message(["algo.polyak=1.5"]) == "algo.polyak=1.5: set 0 < algo.polyak < 1 (Baselines: 0.95)"
+    assert message(["trainer.n_epochs=0"]).startswith("trainer.n_epochs=0: set trainer.n_epochs >= 1")
+    assert "algo.buffer_size=10000" in message(["debug=smoke", "algo.batch_size=20000"])
+    assert "one of ddpg" in message(["algo.name=td3"])
+
+
+def test_ensemble_rules_only_apply_to_vds():
+    validate_config(compose_config(["curriculum=uniform", "curriculum.ensemble_size=1"]))
+
+
+def test_trainer_validates_before_building(tmp_path):
+    with pytest.raises(ConfigError, match=r"^trainer\.n_epochs=0: "):
+        Trainer(compose_config(["debug=smoke", "trainer.n_epochs=0"]), tmp_path)
+    assert not any(tmp_path.iterdir())
+
+
+def test_semantic_errors_outside_the_schema():
+    with pytest.raises(ConfigError, match="set env.workers=false"):
+        make_env("vds_torchrl/MazeA-v0", num_envs=1, workers=True)
+
+
+def _numeric_keys(schema: type, prefix: str = "") -> set[str]:
+    """Dotted keys of the int/float (optionally null) fields of a schema, recursively."""
+    keys, hints = set(), typing.get_type_hints(schema)
+    for f in dataclasses.fields(schema):
+        kind, args = hints[f.name], set(typing.get_args(hints[f.name])) - {type(None)}
+        if dataclasses.is_dataclass(kind):
+            keys |= _numeric_keys(kind, f"{prefix}{f.name}.")
+        elif kind in (int, float) or (args and args <= {int, float}):
+            keys.add(f"{prefix}{f.name}")
+    return keys
+
+
+def test_every_numeric_and_registry_field_has_a_rule():
+    expected = {"env.id", "algo.name", "curriculum.method"}
+    expected |= {k for k in _numeric_keys(Config) if not k.startswith("logger.")}  # logger: its own checks
+    for _, spec in ALGORITHMS.items():
+        expected |= _numeric_keys(spec.schema, "algo.")
+    for _, spec in CURRICULA.items():
+        expected |= _numeric_keys(spec.schema, "curriculum.")
+    assert {"algo.her.replay_k", "algo.gamma", "seed", "trainer.num_threads", "viz.grid"} <= expected
+    assert expected <= {rule.key for rule in RULES}
+
+
+# ---------------------------------------------------------------------- enums
+def test_disagreement_enum_is_the_supported_set():
+    assert {d.value for d in Disagreement} == set(DISAGREEMENT_FUNCTIONS)
+    cfg = compose_config(["curriculum=vds", "curriculum.disagreement=tanh"])
+    assert cfg.curriculum.disagreement is Disagreement.tanh
+    assert DISAGREEMENT_FUNCTIONS[cfg.curriculum.disagreement] is DISAGREEMENT_FUNCTIONS["tanh"]
+    assert str(cfg.curriculum.disagreement) == f"{cfg.curriculum.disagreement}" == "tanh"
+
+
+def test_enum_interpolations_are_plain_values():
+    cfg = compose_config(["experiment=ablation_f", "curriculum.disagreement=exp"])
+    assert cfg.logger.group == "fetch_push-vds-f_exp"
+
+
+def test_device_enum_is_resolvable():
     import torch
 
-    if not torch.cuda.is_available():
-        with pytest.raises(ConfigError, match="device=cuda but CUDA is not available"):
-            resolve_device("cuda")
+    assert {d.value for d in Device} == {"auto", "cpu", "cuda"}
+    assert resolve_device(Device.cpu).type == "cpu" and resolve_device("cpu").type == "cpu"
+    assert resolve_device(Device.auto).type in ("cpu", "cuda")
+    assert resolve_device(compose_config(["device=cpu"]).device).type == "cpu"
+    if torch.cuda.is_available():
+        assert resolve_device(Device.cuda).type == "cuda"
+    else:
+        with pytest.raises(ConfigError, match="device=cuda: CUDA is not available"):
+            resolve_device(Device.cuda)
+
+
+def test_schema_fields_and_conf_defaults_are_commented():
+    source = Path(sys.modules[Config.__module__].__file__).read_text().splitlines()
+    for schema in (Config, EnvConfig, AlgoConfig, HERConfig, CurriculumConfig, TrainerConfig, VizConfig):
+        for f in dataclasses.fields(schema):
+            lines = [line for line in source if line.startswith(f"    {f.name}: ")]
+            assert lines and all("#" in line for line in lines), f"{schema.__name__}.{f.name} has no comment"
+    for group in ["algo", "curriculum", "debug", "trainer", "viz", "."]:
+        for path in (CONF / group).glob("*.yaml"):
+            for line in path.read_text().splitlines():
+                body = line.strip()
+                if body and not body.startswith("#") and not body.endswith(":") and "# @package" not in body:
+                    if body.startswith("- _self_") or body.startswith("dir:") or body.startswith("subdir:"):
+                        continue
+                    assert "#" in line, f"{path.name}: {line!r} has no comment"
+
+
+# ---------------------------------------------------------------------- the real vds-train
+VDS_TRAIN = Path(sys.executable).parent / "vds-train"
+CLI_BAD = [
+    ("algo.batch_size=-5", "algo.batch_size"),
+    ("env.num_envs=0", "env.num_envs"),
+    ("algo.hidden=0", "algo.hidden"),
+    ("algo.polyak=1.5", "algo.polyak"),
+    ("algo.her.replay_k=-1", "algo.her.replay_k"),
+    ("trainer.n_epochs=0", "trainer.n_epochs"),
+    ("env.max_episode_steps=0", "env.max_episode_steps"),
+    ("algo.layers=0", "algo.layers"),
+    ("curriculum=vds curriculum.ensemble_size=1", "curriculum.ensemble_size"),
+    ("algo.batch_size=2000000", "algo.batch_size"),
+]
+CLI_HYDRA = [("device=gpu", "Invalid value 'gpu'"), ("curriculum.disagreement=foo", "Invalid value 'foo'")]
+
+
+@pytest.fixture(scope="module")
+def cli_runs(tmp_path_factory) -> dict[str, subprocess.CompletedProcess]:
+    """Every bad ``vds-train`` command line, run side by side (each is mostly interpreter start-up)."""
+    env = {**os.environ, "RL_WARNINGS": "0", "OMP_NUM_THREADS": "1"}
+    env.pop("HYDRA_FULL_ERROR", None)
+    lines = [o for o, _ in CLI_BAD + CLI_HYDRA]
+
+    def run(line: str) -> subprocess.CompletedProcess:
+        run_dir = tmp_path_factory.mktemp("run")
+        argv = [str(VDS_TRAIN), *line.split(), f"hydra.run.dir={run_dir}"]
+        return subprocess.run(argv, capture_output=True, text=True, env=env, timeout=300)
+
+    with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
+        return dict(zip(lines, pool.map(run, lines)))
+
+
+@pytest.mark.parametrize(("line", "key"), CLI_BAD)
+def test_vds_train_refuses_bad_values_in_one_line(cli_runs, line, key):
+    run = cli_runs[line]
+    assert run.returncode != 0
+    assert "Traceback" not in run.stderr + run.stdout
+    errors = [x for x in run.stderr.splitlines() if x.startswith("vds-train: error:")]
+    assert len(errors) == 1 and errors[0].startswith(f"vds-train: error: {key}="), run.stderr
+    assert "run folder" not in run.stdout  # refused before anything was built
+
+
+@pytest.mark.parametrize(("line", "message"), CLI_HYDRA)
+def test_vds_train_hydra_errors_have_no_traceback(cli_runs, line, message):
+    run = cli_runs[line]
+    assert run.returncode != 0
+    assert "Traceback" not in run.stderr + run.stdout
+    assert message in run.stderr and "run folder" not in run.stdout

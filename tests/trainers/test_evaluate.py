@@ -6,8 +6,8 @@ import json
 
 import pytest
 
+from vds_torchrl.trainers import Trainer
 from vds_torchrl.trainers.evaluate import evaluate_checkpoint, main
-from vds_torchrl.trainers.trainer import Trainer
 
 
 def test_checkpoint_scores_what_the_live_policy_scores(compose, tiny, tmp_path):

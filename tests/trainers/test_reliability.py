@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import errno
 import json
 import os
@@ -15,10 +14,9 @@ import time
 import pytest
 import torch
 
+from vds_torchrl.trainers import NonFiniteError, Trainer
 from vds_torchrl.trainers import checkpoint as ckpt
 from vds_torchrl.trainers.checkpoint import CheckpointError, load_checkpoint
-from vds_torchrl.trainers.metrics import read_metrics_csv
-from vds_torchrl.trainers.trainer import NonFiniteError, Trainer
 
 # a maze run long enough to be killed in the middle of an epoch (~1-2 s per epoch)
 LONG_TINY = [
@@ -161,45 +159,40 @@ def test_resume_auto_in_existing_folder(compose, tmp_path):
     assert [m["epoch"] for m in read_metrics(tmp_path)] == [1, 2]
 
 
-def resume_in_place(compose, overrides, run_dir) -> None:
-    trainer = Trainer(compose(overrides), run_dir)
-    trainer.resume_from(run_dir / "checkpoint.pt")
-    trainer.train()
-    trainer.close()
+def test_two_resumes_leave_one_row_per_epoch(tmp_path):
+    """Each session logs past its checkpoint, then dies; each resume cuts the files back to the checkpoint."""
+    from omegaconf import OmegaConf
 
+    from vds_torchrl.config import LoggerConfig
+    from vds_torchrl.trainers.metrics import make_metrics_sink, truncate_metric_files
 
-def test_resumed_runs_keep_one_csv_header(compose, tiny, tmp_path):
-    """Two resumes with logger=csv: one header and one row per epoch (a second resume used to crash)."""
-    base = [*tiny, "env=maze_a", "logger=csv"]
-    trainer = Trainer(compose(base), tmp_path)
-    trainer.train()
-    trainer.close()
-    for n_epochs in (2, 3):
-        resume_in_place(compose, [*base, f"trainer.n_epochs={n_epochs}"], tmp_path)
-    lines = (tmp_path / "metrics.csv").read_text().splitlines()
-    assert lines.count(lines[0]) == 1
-    assert [float(r["epoch"]) for r in read_metrics_csv(tmp_path / "metrics.csv")[1]] == [1, 2, 3]
+    cfg = OmegaConf.create({"logger": OmegaConf.structured(LoggerConfig(backends=["csv"]))})
 
+    def row(epoch):
+        return {"epoch": epoch, "env_steps": 100 * epoch, "eval/success_rate": epoch / 10, "train/loss": float("nan")}
 
-def test_csv_of_an_earlier_version_is_mended_on_resume(compose, tiny, tmp_path):
-    """An earlier version's file: rows under a header without a newer column, then a resume's second header."""
-    base = [*tiny, "env=maze_a", "logger=csv"]
-    trainer = Trainer(compose(base), tmp_path)
-    trainer.train()
-    trainer.close()
-    path = tmp_path / "metrics.csv"
-    with path.open(newline="") as f:
-        header, first = list(csv.reader(f))
-    newer = header.index("eval/success_at_start")
-    narrow = [[c for i, c in enumerate(row) if i != newer] for row in (header, first)]
-    with path.open("w", newline="") as f:
-        csv.writer(f).writerows([*narrow, header])
-    resume_in_place(compose, [*base, "trainer.n_epochs=2"], tmp_path)
-    fields, rows = read_metrics_csv(path)
-    assert sorted(fields) == sorted(header) and path.read_text().count("eval/success_at_start") == 1
-    assert [float(r["epoch"]) for r in rows] == [1, 2]
-    assert rows[0]["eval/success_at_start"] == "" and rows[1]["eval/success_at_start"] != ""
-    assert rows[0]["eval/success_rate"] == first[header.index("eval/success_rate")]
+    checkpoint = None  # (epoch, env_steps) of the last checkpoint
+    for logged, checkpointed in (([1, 2], 1), ([2, 3], 2), ([3], 3)):
+        if checkpoint is not None:
+            truncate_metric_files(tmp_path, *checkpoint)
+        sink = make_metrics_sink(cfg, tmp_path)
+        for epoch in logged:
+            sink.log(row(epoch))
+            sink.log_image("goal_space", tmp_path / "figures" / f"goal_space_{epoch}.png", step=100 * epoch)
+        sink.close()
+        checkpoint = (checkpointed, 100 * checkpointed)
+    assert [json.loads(line)["epoch"] for line in (tmp_path / "metrics.jsonl").read_text().splitlines()] == [1, 2, 3]
+    scalars = tmp_path / "csv" / "scalars"
+    assert (scalars / "epoch.csv").read_text() == "100,1.0\n200,2.0\n300,3.0\n"
+    assert (scalars / "eval" / "success_rate.csv").read_text() == "100,0.1\n200,0.2\n300,0.3\n"
+    assert [line.split(",")[0] for line in (scalars / "train" / "loss.csv").read_text().splitlines()] == [
+        "100",
+        "200",
+        "300",
+    ]
+    images = (tmp_path / "csv" / "images" / "goal_space.csv").read_text().splitlines()
+    assert images == [f"{100 * e},figures/goal_space_{e}.png" for e in (1, 2, 3)]
+    assert not list(tmp_path.rglob("*.tmp"))
 
 
 class _Payload:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from vds_torchrl.trainers.trainer import Trainer
+from vds_torchrl.trainers import Trainer
+from vds_torchrl.viz.callbacks import run_callbacks
 
 
 @pytest.mark.slow
@@ -69,6 +70,6 @@ def test_maze_curves_with_heatmaps(compose, tmp_path, maze, curriculum, seed):
             "trainer.progress_bar=false",
         ]
     )
-    history = Trainer(cfg, tmp_path).train()
+    history = Trainer(cfg, tmp_path, callbacks=run_callbacks(cfg)).train()
     print([(h["env_steps"], h["eval/success_rate"]) for h in history])
     assert len(list((tmp_path / "figures").glob("goal_space_epoch*.png"))) == 3

@@ -10,7 +10,7 @@ import sys
 import pytest
 import torch
 
-from vds_torchrl.trainers.trainer import Trainer
+from vds_torchrl.trainers import Trainer
 
 REQUIRED_METRICS = {
     "epoch",
@@ -42,7 +42,8 @@ def test_cli_smoke_run(tmp_path):
     metrics = json.loads(lines[0])
     assert REQUIRED_METRICS <= set(metrics)
     assert metrics["env_steps"] == 2 * 2 * 50  # 2 cycles x 2 envs x T
-    assert (run_dir / "metrics.csv").exists() and (run_dir / ".hydra" / "config.yaml").exists()
+    assert (run_dir / "csv" / "scalars" / "eval" / "success_rate.csv").exists()  # torchrl CSVLogger
+    assert (run_dir / ".hydra" / "config.yaml").exists()
     assert (run_dir / "checkpoint.pt").exists()
     torch.load(run_dir / "checkpoint.pt", weights_only=True)
 

@@ -15,9 +15,10 @@ from torchrl.envs.utils import step_mdp
 
 from vds_torchrl.curriculum.vds import goal_probabilities, value_disagreement
 from vds_torchrl.envs.maze import MazeEnv, cell_index
-from vds_torchrl.trainers.metrics import MetricsWriter
-from vds_torchrl.trainers.trainer import Trainer
+from vds_torchrl.trainers import Trainer
+from vds_torchrl.trainers.metrics import MetricsSink
 from vds_torchrl.viz import heatmaps
+from vds_torchrl.viz.callbacks import GoalFigures, run_callbacks
 from vds_torchrl.viz.heatmaps import fetch_goal_maps, main, maze_goal_maps, render_goal_figures
 
 pytest.importorskip("matplotlib")
@@ -51,7 +52,8 @@ def read_png(path):
 def maze_run(tmp_path_factory):
     """One tiny maze_a VDS run with figures on (trained once for the whole module)."""
     run_dir = tmp_path_factory.mktemp("maze_vds")
-    trainer = Trainer(compose(MAZE_VDS), run_dir)
+    cfg = compose(MAZE_VDS)
+    trainer = Trainer(cfg, run_dir, callbacks=run_callbacks(cfg))
     history = trainer.train()
     return trainer, run_dir, history
 
@@ -134,8 +136,10 @@ def test_q_and_probability_panels_are_the_curriculums(maze_run):
 
 def test_uniform_curriculum(tmp_path):
     """Without an ensemble: critic Q, uniform p, and the replay buffer's last episode goals as dots."""
-    trainer = Trainer(compose([*TINY, "env=maze_b", "curriculum=uniform"]), tmp_path)
+    # without run_callbacks the trainer draws no figure, whatever viz.every says
+    trainer = Trainer(compose([*TINY, "env=maze_b", "curriculum=uniform", "viz.every=1"]), tmp_path)
     trainer.train()
+    assert not (tmp_path / "figures").exists()
     maps = maze_goal_maps(trainer, grid=9)
     n_free = int(maps.free.sum())
     np.testing.assert_allclose(maps.probability[maps.free], 1.0 / n_free)
@@ -145,6 +149,8 @@ def test_uniform_curriculum(tmp_path):
     assert np.isfinite(maps.q[maps.free]).all()
     paths = render_goal_figures(trainer, tmp_path / "figs", 7, grid=9)
     assert [p.name for p in paths] == ["goal_space_epoch0007.png"] and paths[0].is_file()
+    # the callback's own rendering: <run>/figures, named by the trainer's epoch
+    assert GoalFigures(every=1, grid=9).render(trainer) == [tmp_path / "figures" / "goal_space_epoch0001.png"]
 
 
 @pytest.mark.parametrize("env", ["maze_a", "fetch_reach"])  # fetch: the figure resets the training env
@@ -153,7 +159,7 @@ def test_rendering_does_not_change_training(tmp_path, env):
     runs = []
     for every in (0, 1):
         cfg = compose([*TINY, f"env={env}", "curriculum=vds", "trainer.n_epochs=2", f"viz.every={every}", "viz.grid=9"])
-        trainer = Trainer(cfg, tmp_path / str(every))
+        trainer = Trainer(cfg, tmp_path / str(every), callbacks=run_callbacks(cfg))
         history = trainer.train()
         timings = ("time/", "curriculum/proposal_ms")  # wall-clock numbers differ run to run anyway
         runs.append([{k: v for k, v in h.items() if not k.startswith(timings)} for h in history])
@@ -201,7 +207,7 @@ def test_checkpoint_command_bad_target(tmp_path, capsys):
 # ---------------------------------------------------------------------------- robotics
 def test_fetch_reach_top_down(tmp_path):
     cfg = compose([*TINY, "env=fetch_reach", "curriculum=vds", "viz.every=1", "viz.grid=9"])
-    trainer = Trainer(cfg, tmp_path)
+    trainer = Trainer(cfg, tmp_path, callbacks=run_callbacks(cfg))
     trainer.train()
     png = tmp_path / "figures" / "goal_space_epoch0001.png"
     assert png.is_file() and read_png(png).ndim == 3
@@ -225,10 +231,21 @@ class FakeRun:
     def define_metric(self, name, step_metric=None):
         self.defined.append((name, step_metric))
 
-    def log(self, payload):
+    def log(self, payload, step=None):
         if self.fail:
             raise ConnectionError("wandb is gone")
         self.logged.append(payload)
+
+
+def fake_wandb_logger(fail: bool = False):
+    """torchrl's own WandbLogger, with a fake run in place of ``wandb.init``."""
+    from torchrl.record.loggers import WandbLogger
+
+    class FakeWandbLogger(WandbLogger):
+        def _create_experiment(self):
+            return FakeRun(fail)
+
+    return FakeWandbLogger(exp_name="fake", log_env_packages=False)
 
 
 def small_png(path):
@@ -241,29 +258,39 @@ def small_png(path):
 def test_log_images_to_wandb(tmp_path):
     wandb = pytest.importorskip("wandb")
     png = small_png(tmp_path / "goal_space.png")
-    writer = MetricsWriter(tmp_path, "none")
-    writer.log_images({"goal_space": png}, step=123)  # no wandb run: nothing happens
-    writer.wandb_run = FakeRun()
-    writer.log_images({"goal_space": png}, step=123)
-    writer.log_images({"goal_space": png}, step=456)
-    (first, second) = writer.wandb_run.logged
+    MetricsSink(tmp_path).log_image("goal_space", png, step=123)  # no logger: nothing happens
+    sink = MetricsSink(tmp_path, {"wandb": fake_wandb_logger()})
+    sink.log_image("goal_space", png, step=123)
+    sink.log_image("goal_space", png, step=456)
+    (first, second) = sink.wandb_run.logged
     assert isinstance(first["viz/goal_space"], wandb.Image) and first["env_steps"] == 123
     assert second["env_steps"] == 456
-    assert writer.wandb_run.defined == [("viz/*", "env_steps")]
-    writer.wandb_run = None  # nothing to finish
+    assert sink.wandb_run.defined == [("viz/*", "env_steps")]
+
+
+def test_log_images_to_csv(tmp_path):
+    from torchrl.record.loggers.csv import CSVLogger
+
+    (tmp_path / "figures").mkdir()
+    png = small_png(tmp_path / "figures" / "goal_space.png")
+    sink = MetricsSink(tmp_path, {"csv": CSVLogger(exp_name="csv", log_dir=str(tmp_path))})
+    sink.log_image("goal_space", png, step=10)
+    sink.log_image("goal_space", png, step=20)
+    sink.close()
+    assert (tmp_path / "csv" / "images" / "goal_space.csv").read_text() == (
+        "10,figures/goal_space.png\n20,figures/goal_space.png\n"
+    )
 
 
 def test_log_images_never_raises(tmp_path, caplog):
     pytest.importorskip("wandb")
     png = small_png(tmp_path / "goal_space.png")
-    writer = MetricsWriter(tmp_path, "none")
-    writer.wandb_run = FakeRun()
+    sink = MetricsSink(tmp_path, {"wandb": fake_wandb_logger()})
     with caplog.at_level(logging.WARNING):
-        writer.log_images({"goal_space": tmp_path / "missing.png"}, step=1)  # wandb.Image cannot read it
-    assert "image logging failed" in caplog.text and not writer.wandb_run.logged
+        sink.log_image("goal_space", tmp_path / "missing.png", step=1)  # wandb.Image cannot read it
+    assert "image logging failed" in caplog.text and not sink.wandb_run.logged
     caplog.clear()
-    writer.wandb_run = FakeRun(fail=True)
+    sink = MetricsSink(tmp_path, {"wandb": fake_wandb_logger(fail=True)})
     with caplog.at_level(logging.WARNING):
-        writer.log_images({"goal_space": png}, step=2)  # the run itself fails
+        sink.log_image("goal_space", png, step=2)  # the run itself fails
     assert "image logging failed" in caplog.text and "wandb is gone" in caplog.text
-    writer.wandb_run = None

@@ -36,3 +36,8 @@ class Curriculum:
 
 class UniformCurriculum(Curriculum):
     """Training goals from the env's own goal sampler (standard HER)."""
+
+
+def make_uniform_curriculum(cfg, **components) -> UniformCurriculum:
+    """The ``uniform`` registry entry: needs none of the agent's components."""
+    return UniformCurriculum()

@@ -26,6 +26,7 @@ from torchrl.envs.transforms import Transform
 from torchrl.objectives import SoftUpdate
 
 from vds_torchrl.curriculum.base import Curriculum
+from vds_torchrl.envs.specs import GoalEnvDims
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.ensemble import EnsembleQFunction
 from vds_torchrl.objectives.ensemble import EnsembleTDLoss
@@ -349,38 +350,16 @@ def make_vds_curriculum(
     """Build :class:`VDSCurriculum` from ``cfg.curriculum`` (and ``cfg.algo`` for the shared settings).
 
     Members copy the critic's shape (``algo.hidden``, ``algo.layers``), the agent's normaliser
-    settings, ``algo.polyak`` and ``algo.clip_return``. Raises the trainer's ``ConfigError``
-    (a ``ValueError``) with a one-line fix for invalid settings.
+    settings, ``algo.polyak`` and ``algo.clip_return``. The settings were checked at start
+    (:func:`vds_torchrl.validation.validate_config`).
     """
-    from vds_torchrl.errors import ConfigError
-
     c, a = cfg.curriculum, cfg.algo
-    if c.ensemble_size < 2:
-        raise ConfigError(
-            f"curriculum.ensemble_size={c.ensemble_size}: VDS needs at least 2 members to disagree; "
-            "set curriculum.ensemble_size=3 (the paper's) or more"
-        )
-    if c.n_candidates < 1:
-        raise ConfigError(
-            f"curriculum.n_candidates={c.n_candidates}: set curriculum.n_candidates to 1 or more (paper: 1000)"
-        )
-    if c.disagreement not in DISAGREEMENT_FUNCTIONS:
-        raise ConfigError(
-            f"curriculum.disagreement={c.disagreement!r} is unknown; choose one of {', '.join(DISAGREEMENT_FUNCTIONS)}"
-        )
-    if c.ensemble_batch_size < 1 or c.ensemble_n_batches < 0:
-        raise ConfigError(
-            "curriculum.ensemble_batch_size must be >= 1 and curriculum.ensemble_n_batches >= 0; "
-            "use the presets curriculum=vds or curriculum=vds_light"
-        )
-    if not c.ensemble_lr > 0:
-        raise ConfigError(f"curriculum.ensemble_lr={c.ensemble_lr} must be positive (paper: 1e-3)")
-    n = a.normalizer
+    n, dims = a.normalizer, GoalEnvDims.from_env(env, keys)
     ensemble = EnsembleQFunction(
-        env.observation_dim,
-        env.goal_dim,
-        env.action_dim,
-        env.max_action,
+        dims.observation,
+        dims.goal,
+        dims.action,
+        dims.max_action,
         num_members=c.ensemble_size,
         hidden=a.hidden,
         layers=a.layers,
@@ -393,7 +372,7 @@ def make_vds_curriculum(
         agent.policy,
         gamma=gamma,
         n_candidates=c.n_candidates,
-        disagreement=c.disagreement,
+        disagreement=str(c.disagreement),  # the Disagreement member's value
         batch_size=c.ensemble_batch_size,
         n_batches=c.ensemble_n_batches,
         lr=c.ensemble_lr,

@@ -1,29 +1,13 @@
-"""One factory from an env id to a batched TorchRL goal env."""
+"""One factory from an env id to a batched TorchRL goal env; the families come from the registry."""
 
 from __future__ import annotations
 
 import torch
 from torchrl.envs import EnvBase
 
+from vds_torchrl.envs.registry import EnvFamily, maze_letter, spec_for_id
+from vds_torchrl.errors import ConfigError
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
-
-ROBOTICS_IDS = (
-    "FetchReach-v4",
-    "FetchPush-v4",
-    "FetchPickAndPlace-v4",
-    "FetchSlide-v4",
-    "HandReach-v3",
-    "HandManipulateBlock-v1",
-    "HandManipulateBlockRotateParallel-v1",
-    "HandManipulateBlockRotateXYZ-v1",
-    "HandManipulateBlockRotateZ-v1",
-    "HandManipulateEgg-v1",
-    "HandManipulateEggRotate-v1",
-    "HandManipulatePen-v1",
-    "HandManipulatePenRotate-v1",
-)
-MAZE_IDS = {"vds_torchrl/MazeA-v0": "A", "vds_torchrl/MazeB-v0": "B", "vds_torchrl/MazeC-v0": "C"}
-SUPPORTED_IDS = (*ROBOTICS_IDS, *MAZE_IDS)
 
 
 def make_env(
@@ -35,30 +19,28 @@ def make_env(
     keys: GoalKeys = DEFAULT_KEYS,
     workers: bool = False,
 ) -> EnvBase:
-    """Build ``num_envs`` batched copies of a supported goal env, seeded with ``seed``.
+    """Build ``num_envs`` batched copies of a registered goal env, seeded with ``seed``.
 
     Every returned env exposes ``family`` (vectorised reward/success),
     ``max_episode_steps`` and ``max_action``, and follows the goal-override contract.
     ``workers=True`` steps each gymnasium-robotics copy in its own process (torchrl ``ParallelEnv``).
     """
-    if workers and env_id in MAZE_IDS:
-        raise ValueError(f"{env_id} is one batched torch env already: set env.workers=false for the mazes")
-    if workers and env_id in ROBOTICS_IDS:
-        from vds_torchrl.envs.workers import WorkerGoalEnv
-
-        env = WorkerGoalEnv(env_id, num_envs=num_envs, max_episode_steps=max_episode_steps, device=device, keys=keys)
-    elif env_id in MAZE_IDS:
+    spec = spec_for_id(env_id)
+    t = max_episode_steps or spec.max_episode_steps
+    if spec.family is EnvFamily.maze:
+        if workers:
+            raise ConfigError(f"env.workers=true: {env_id} is one batched torch env already; set env.workers=false")
         from vds_torchrl.envs.maze import MazeEnv
 
-        env = MazeEnv(
-            MAZE_IDS[env_id], num_envs=num_envs, max_episode_steps=max_episode_steps or 50, device=device, keys=keys
-        )
-    elif env_id in ROBOTICS_IDS:
+        env = MazeEnv(maze_letter(spec), num_envs=num_envs, max_episode_steps=t, device=device, keys=keys)
+    elif workers:
+        from vds_torchrl.envs.workers import WorkerGoalEnv
+
+        env = WorkerGoalEnv(env_id, num_envs=num_envs, max_episode_steps=t, device=device, keys=keys)
+    else:
         from vds_torchrl.envs.robotics import RoboticsGoalEnv
 
-        env = RoboticsGoalEnv(env_id, num_envs=num_envs, max_episode_steps=max_episode_steps, device=device, keys=keys)
-    else:
-        raise ValueError(f"unknown env id {env_id!r}; choose one of {', '.join(SUPPORTED_IDS)}")
+        env = RoboticsGoalEnv(env_id, num_envs=num_envs, max_episode_steps=t, device=device, keys=keys)
     if seed is not None:
         env.set_seed(seed)
     return env

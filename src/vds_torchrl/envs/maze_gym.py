@@ -5,8 +5,7 @@ with the batched :class:`~vds_torchrl.envs.maze.MazeEnv`, so both behave identic
 Truncation at 50 steps comes from gymnasium's ``TimeLimit`` (``max_episode_steps`` of
 the registration), as for gymnasium-robotics goal envs.
 
-Importing this module registers the ids (idempotently), which also makes
-``gymnasium.make("vds_torchrl.envs.maze_gym:vds_torchrl/MazeA-v0")`` work.
+``import vds_torchrl`` registers the ids (idempotently), as ``import gymnasium_robotics`` does for its own.
 """
 
 from __future__ import annotations
@@ -18,11 +17,12 @@ import numpy as np
 import torch
 
 from vds_torchrl.envs.maze import N_SUBSTEPS, MazeFamily, maze_dynamics
+from vds_torchrl.envs.registry import ENVS, EnvFamily, maze_letter, register_gym_ids
 
 __all__ = ["MAZE_GYM_IDS", "MazeGoalEnv", "register_maze_gym_envs"]
 
-MAZE_GYM_IDS: dict[str, str] = {m: f"vds_torchrl/Maze{m}-v0" for m in ("A", "B", "C")}
-MAX_EPISODE_STEPS = 50
+#: maze letter -> gymnasium id, from the env registry
+MAZE_GYM_IDS: dict[str, str] = {maze_letter(s): s.id for _, s in ENVS.items() if s.family is EnvFamily.maze}
 
 
 class MazeGoalEnv(gym.Env):
@@ -92,15 +92,4 @@ class MazeGoalEnv(gym.Env):
 
 def register_maze_gym_envs() -> list[str]:
     """Register ``vds_torchrl/Maze{A,B,C}-v0`` with gymnasium (safe to call repeatedly); returns the ids."""
-    for maze, env_id in MAZE_GYM_IDS.items():
-        if env_id not in gym.registry:
-            gym.register(
-                id=env_id,
-                entry_point=f"{__name__}:MazeGoalEnv",
-                kwargs={"maze": maze},
-                max_episode_steps=MAX_EPISODE_STEPS,
-            )
-    return list(MAZE_GYM_IDS.values())
-
-
-register_maze_gym_envs()
+    return register_gym_ids()

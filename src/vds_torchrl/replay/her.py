@@ -221,6 +221,7 @@ class EpisodeReplayBuffer(ReplayBuffer):
         n_episodes = max(1, capacity // episode_length)
         self.episode_length = episode_length
         self.keys = keys
+        self._rows_device = device
         storage = storage if storage is not None else EpisodeStorage(n_episodes, device=device)
         if isinstance(storage, FrameGatherMixin):
             storage.frames_read = {getattr(keys, name): m for name, m in _FRAMES_READ.items()}
@@ -246,3 +247,17 @@ class EpisodeReplayBuffer(ReplayBuffer):
         frames = self._storage.get(self._sampler.draw(episode_ids, batch_size))
         her = self.relabel
         return her.relabel(frames, her.relabel_probability if relabel_probability is None else relabel_probability)
+
+    def episodes_state(self) -> dict:
+        """The stored episodes and the ring writer's position, as tensors and ints (checkpoints)."""
+        n = len(self)
+        rows = self._storage._storage[:n].to_dict() if n else {}
+        return {"rows": rows, "n": n, "writer": self._writer.state_dict()}
+
+    def load_episodes_state(self, state: dict) -> None:
+        """Refill from :meth:`episodes_state` (replaces what is stored)."""
+        self.empty()
+        if state["n"]:
+            rows = TensorDict(state["rows"], batch_size=[state["n"], self.episode_length + 1], device=self._rows_device)
+            self.extend(rows)
+        self._writer.load_state_dict(state["writer"])

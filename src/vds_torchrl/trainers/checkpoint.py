@@ -77,8 +77,10 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
 def checkpoint_config(state: dict[str, Any], path: str | Path):
     """The run config saved in a checkpoint, laid over today's schema.
 
-    Keys added to the schema since the checkpoint was written get their defaults (a run from an
-    older version still resumes and evaluates); a saved key the schema no longer knows is refused.
+    Keys added to the schema since the checkpoint was written get their defaults, and the keys
+    that earlier versions spelt differently are translated (:func:`upgrade_config`), so a run
+    from an older version still resumes and evaluates; any other key the schema does not know
+    is refused in one line.
     """
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
@@ -86,13 +88,44 @@ def checkpoint_config(state: dict[str, Any], path: str | Path):
     from vds_torchrl.config import Config
 
     try:
-        return OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.create(state["config"]))
+        saved = upgrade_config(OmegaConf.to_container(OmegaConf.create(state["config"])))
+        return OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.create(saved))
     except (OmegaConfBaseException, KeyError) as err:
         first = str(err).splitlines()[0][:160] if str(err) else type(err).__name__
         raise CheckpointError(
             f"{path}: its config does not fit this version of vds_torchrl ({first}); "
             "evaluate or resume it with the version that wrote it"
         ) from None
+
+
+def upgrade_config(saved: dict[str, Any]) -> dict[str, Any]:
+    """Translate a config written before the registry refactor (checkpoint-v1, Dec 2026) to today's keys.
+
+    ``logger.backend`` became the list ``logger.backends``; ``trainer.n_epochs``/``n_cycles`` null
+    meant the env's; ``algo.her.relabel_probability`` overrode ``replay_k``; curricula gained
+    ``method`` (the registry key) beside their label ``name``; ``env.max_episode_steps`` null
+    meant the task's own T.
+    """
+    logger, trainer = saved.get("logger", {}), saved.get("trainer", {})
+    env, her = saved.get("env", {}), saved.get("algo", {}).get("her", {})
+    if "backend" in logger:
+        backend = logger.pop("backend")
+        logger["backends"] = {"csv": ["csv"], "wandb": ["csv", "wandb"]}.get(backend, [])
+    for key in ("n_epochs", "n_cycles"):
+        if key in trainer and trainer[key] is None:
+            trainer[key] = env.get(key)
+    if "relabel_probability" in her:
+        p = her.pop("relabel_probability")
+        if p is not None:
+            her["replay_k"] = float("inf") if p >= 1 else p / (1 - p)
+    curriculum = saved.get("curriculum", {})
+    if curriculum and "method" not in curriculum:
+        curriculum["method"] = curriculum.get("name")
+    if "max_episode_steps" in env and env["max_episode_steps"] is None:
+        from vds_torchrl.envs.registry import spec_for_id
+
+        env["max_episode_steps"] = spec_for_id(env["id"]).max_episode_steps
+    return saved
 
 
 # ---------------------------------------------------------------------- RNG state as tensors

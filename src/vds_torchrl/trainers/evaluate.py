@@ -27,15 +27,15 @@ def load_trainer(target: str | Path, run_dir: str | Path, device: str | None = "
     and ``Trainer.resume_from`` is avoided on purpose, because it truncates the metric files
     of the run folder it is given.
     """
-    from vds_torchrl.trainers.trainer import Trainer
+    from vds_torchrl.trainers.loop import Trainer
 
     path = resolve_checkpoint(target)
     state = load_checkpoint(path)
     cfg = checkpoint_config(state, path)
-    cfg.logger.backend = "none"
+    cfg.logger.backends = []
     if device is not None:
         cfg.device = device
-    trainer = Trainer(cfg, run_dir)
+    trainer = Trainer(cfg, run_dir, callbacks=[])
     trainer.load_state_dict(state)
     return trainer
 

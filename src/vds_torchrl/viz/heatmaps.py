@@ -19,7 +19,8 @@ coloured by ``Q`` and by ``p``, plus the last training goals. Hand tasks have no
 
 Rendering never changes the course of training: every random stream it touches (torch,
 numpy, python, the training env's goal streams) is restored afterwards, so a run with
-``viz.every`` on gives the same metrics as one without.
+``viz.every`` on gives the same metrics as one without. The maps themselves (the arrays
+behind the panels) are computed in :mod:`vds_torchrl.viz.goal_maps`; this module draws them.
 
 Command line (a run folder or a checkpoint file)::
 
@@ -29,20 +30,26 @@ Command line (a run folder or a checkpoint file)::
 from __future__ import annotations
 
 import argparse
-import contextlib
 import logging
 import sys
 import tempfile
-from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
-from tensordict import TensorDict
 
-from vds_torchrl.trainers.checkpoint import rng_state, set_rng_state
 from vds_torchrl.trainers.evaluate import load_trainer
+from vds_torchrl.viz.goal_maps import (
+    FetchGoalMaps,
+    MazeGoalMaps,
+    fetch_goal_maps,
+    goal_distribution,
+    goal_values,
+    grid_goals,
+    is_fetch,
+    maze_goal_maps,
+    policy_success,
+    recent_training_goals,
+)
 
 __all__ = [
     "FIGURE_NAME",
@@ -52,6 +59,7 @@ __all__ = [
     "goal_distribution",
     "goal_values",
     "grid_goals",
+    "load_trainer",
     "main",
     "maze_goal_maps",
     "plot_fetch_maps",
@@ -64,246 +72,11 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 FIGURE_NAME = "goal_space_epoch{epoch:04d}.png"
-RECENT_GOALS = 50  # the paper's "most recent 50 training goals"
 WALL_COLOR = "#3b3b3b"
 # free area without a grid sample (a pixel whose centre is in a wall but which overlaps a free cell)
 UNSAMPLED_COLOR = "#e0e0e0"
 LEGEND = dict(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=7.5, frameon=False)
 DPI = 130
-
-
-# ---------------------------------------------------------------------------- data
-@dataclass
-class MazeGoalMaps:
-    """The three maze maps on a ``grid x grid`` lattice; entry ``[i, j]`` is goal ``(axis[i], axis[j])``.
-
-    ``x[0]`` (the maze row) runs along the first array axis, ``x[1]`` (the column) along the
-    second, so the arrays read like the layout drawings of SPEC section 4. ``success``, ``q``
-    and ``probability`` are NaN at goals inside walls; ``probability`` sums to 1 over the rest.
-    """
-
-    maze: str
-    axis: np.ndarray  # [grid] goal coordinate of each row/column of the maps
-    goals: np.ndarray  # [grid, grid, 2]
-    free: np.ndarray  # [grid, grid] bool: goal lies in a free cell
-    success: np.ndarray  # [grid, grid] 0/1 last-step success of the deterministic policy
-    q: np.ndarray  # [grid, grid] Q(s0, pi(s0, g), g): ensemble mean or critic
-    probability: np.ndarray  # [grid, grid] goal distribution over the free grid goals
-    std: np.ndarray | None  # [grid, grid] ensemble std (None without an ensemble)
-    q_label: str
-    distribution_label: str
-    recent_goals: np.ndarray  # [n <= 50, 2] last training goals, oldest first
-    start: np.ndarray  # [2] the start position s0
-    layout: np.ndarray  # [13, 13] bool walls
-
-
-@dataclass
-class FetchGoalMaps:
-    """Candidate goals of a Fetch task at one reset state, with their ``Q`` and probability."""
-
-    env_id: str
-    candidates: np.ndarray  # [N, 3]
-    q: np.ndarray  # [N]
-    probability: np.ndarray  # [N], sums to 1
-    std: np.ndarray | None  # [N] ensemble std (None without an ensemble)
-    q_label: str
-    distribution_label: str
-    recent_goals: np.ndarray  # [n <= 50, 3]
-    start: np.ndarray  # [3] achieved goal at the reset state (gripper or object)
-
-
-# ---------------------------------------------------------------------------- pieces
-def grid_goals(grid: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(axis [grid], goals [grid, grid, 2])``: pixel centres of a ``grid x grid`` tiling of ``[-1, 1]^2``.
-
-    Pixel centres rather than ``linspace(-1, 1)``: the image then covers exactly the maze
-    square and no sample sits on the (always walled) border line.
-    """
-    if grid < 2:
-        raise ValueError(f"grid must be >= 2, got {grid}")
-    axis = -1.0 + (torch.arange(grid, dtype=torch.float32) + 0.5) * (2.0 / grid)
-    goals = torch.stack(torch.meshgrid(axis, axis, indexing="ij"), dim=-1)
-    return axis, goals
-
-
-def _ensemble(trainer):
-    return getattr(trainer.curriculum, "ensemble", None)
-
-
-@torch.no_grad()
-def goal_values(
-    trainer, observation: torch.Tensor, goals: torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor | None, str]:
-    """``(q [G], std [G] or None, label)`` of ``Q(s0, pi(s0, g), g)`` for one state ``observation [obs_dim]``.
-
-    With a value ensemble (VDS): mean and population std over the members, computed by the
-    same :func:`~vds_torchrl.curriculum.vds.value_disagreement` the curriculum samples with.
-    Without one: the agent's critic, and no std.
-    """
-    keys, policy = trainer.keys, trainer.agent.policy
-    goals = goals.to(trainer.device)
-    observation = observation.to(trainer.device)
-    ensemble = _ensemble(trainer)
-    if ensemble is not None:
-        from vds_torchrl.curriculum.vds import value_disagreement
-
-        std, q = value_disagreement(ensemble, policy, observation[None], goals[None], keys)
-        return q[0], std[0], f"mean Q over the {ensemble.num_members} ensemble members"
-    obs = observation.expand(goals.shape[0], observation.shape[-1])
-    td = TensorDict({keys.observation: obs, keys.desired_goal: goals}, batch_size=goals.shape[:1], device=goals.device)
-    trainer.agent.critic(policy(td))  # the policy also writes the normalised input the critic reads
-    return td.get(keys.state_action_value).squeeze(-1), None, "critic Q (no value ensemble)"
-
-
-def goal_distribution(trainer, std: torch.Tensor | None, n: int, device=None) -> tuple[torch.Tensor, str]:
-    """``(p [n], label)``: the curriculum's sampling distribution restricted to ``n`` given goals.
-
-    VDS: ``f(std) / sum f(std)`` with the curriculum's ``f`` (and its uniform fallback when
-    all weights vanish); any curriculum without an ensemble samples the env's own uniform goals.
-    """
-    f = getattr(getattr(trainer.curriculum, "transform", None), "f", None)
-    if std is not None and f is not None:
-        from vds_torchrl.curriculum.vds import goal_probabilities
-
-        name = getattr(trainer.curriculum.transform, "disagreement", "f")
-        return goal_probabilities(std, f), f"VDS: p ∝ f(std), f = {name}"
-    return torch.full((n,), 1.0 / n, device=device), f"{trainer.curriculum.name}: uniform goals"
-
-
-def recent_training_goals(trainer, n: int = RECENT_GOALS) -> torch.Tensor:
-    """The last ``n`` training goals ``[<= n, goal_dim]``, oldest first (on CPU).
-
-    The VDS curriculum keeps the goals it chose; for other curricula they are the goals of
-    the last ``n`` episodes written to the replay buffer (its ring order).
-    """
-    recent = getattr(trainer.curriculum, "recent_goals", None)
-    if recent is not None:
-        return recent[-n:].detach().cpu()
-    replay = trainer.replay
-    size = len(replay)
-    goal_dim = getattr(trainer.base_env, "goal_dim", 0)
-    if size == 0:
-        return torch.zeros(0, goal_dim)
-    m = min(n, size)
-    capacity = replay._storage.max_size
-    rows = (replay.write_count - m + torch.arange(m)) % capacity
-    episodes = replay._storage.get(rows)  # [m, T + 1]: the goal is constant within an episode
-    return episodes.get(trainer.keys.desired_goal)[:, 0].detach().cpu()
-
-
-@torch.no_grad()
-def policy_success(trainer, goals: torch.Tensor) -> torch.Tensor:
-    """Last-step success ``[G]`` (bool) of ``trainer.agent.policy`` from the start state towards each maze goal.
-
-    One fresh :class:`MazeEnv` with one env per goal rolls all goals out together for
-    ``trainer.T`` steps; the goals enter through the goal-override contract (the env reads
-    ``desired_goal`` from each step's input tensordict), exactly as curriculum goals do.
-    """
-    from vds_torchrl.envs.maze import MazeEnv
-
-    env = MazeEnv(
-        trainer.base_env.maze_name,
-        num_envs=goals.shape[0],
-        max_episode_steps=trainer.T,
-        device=trainer.device,
-        keys=trainer.keys,
-    )
-    td = env.reset()
-    td.set(trainer.keys.desired_goal, goals.to(env.device, torch.float32))
-    rollout = env.rollout(trainer.T, trainer.agent.policy, tensordict=td, auto_reset=False, break_when_any_done=False)
-    return rollout.get(("next", trainer.keys.is_success))[:, -1].reshape(-1)
-
-
-@contextlib.contextmanager
-def preserved_rng(trainer) -> Iterator[None]:
-    """Restore every random stream rendering may touch (global RNGs, the training env's streams).
-
-    Building a fresh maze env draws its seeds from torch's global RNG and the Fetch figure
-    resets the training env; without this, switching ``viz.every`` on would change the run.
-    """
-    global_state = rng_state()
-    cuda_state = torch.cuda.get_rng_state_all() if torch.cuda.is_available() and torch.cuda.is_initialized() else None
-    env = trainer.base_env
-    env_state = env.rng_state() if hasattr(env, "rng_state") else None
-    try:
-        yield
-    finally:
-        set_rng_state(global_state)
-        if cuda_state is not None:
-            torch.cuda.set_rng_state_all(cuda_state)
-        if env_state is not None:
-            env.set_rng_state(env_state)
-
-
-# ---------------------------------------------------------------------------- maps
-@torch.no_grad()
-def maze_goal_maps(trainer, grid: int = 41) -> MazeGoalMaps:
-    """Compute the three maze maps for the trainer's current policy, critic/ensemble and curriculum."""
-    family = trainer.base_env.family
-    axis, goals = grid_goals(grid)
-    free = family.is_free(goals)  # [grid, grid]
-    free_goals = goals[free]  # [G, 2]: only free goals are rolled out and scored
-    with preserved_rng(trainer):
-        success = policy_success(trainer, free_goals)
-    start = family.start.to(torch.float32)  # observation = position, so s0 is the start position
-    q, std, q_label = goal_values(trainer, start, free_goals)
-    p, p_label = goal_distribution(trainer, std, free_goals.shape[0], device=q.device)
-
-    def scatter(values: torch.Tensor) -> np.ndarray:
-        out = np.full((grid, grid), np.nan, dtype=np.float64)
-        out[free.numpy()] = values.detach().double().cpu().numpy()
-        return out
-
-    return MazeGoalMaps(
-        maze=family.maze_name,
-        axis=axis.numpy(),
-        goals=goals.numpy(),
-        free=free.numpy(),
-        success=scatter(success.float()),
-        q=scatter(q),
-        probability=scatter(p),
-        std=None if std is None else scatter(std),
-        q_label=q_label,
-        distribution_label=p_label,
-        recent_goals=recent_training_goals(trainer).numpy(),
-        start=start.numpy(),
-        layout=family.layout.numpy(),
-    )
-
-
-def is_fetch(env) -> bool:
-    """A gymnasium-robotics Fetch env (3-d goals drawn around the gripper's initial position)."""
-    sims = getattr(env, "simulators", None)
-    return bool(sims) and hasattr(sims[0], "initial_gripper_xpos") and getattr(env, "goal_dim", None) == 3
-
-
-@torch.no_grad()
-def fetch_goal_maps(trainer, n: int = 1681) -> FetchGoalMaps:
-    """``n`` candidate goals of the first training env at a fresh reset state, with ``Q`` and ``p``.
-
-    The candidates come from ``trainer.base_env.sample_goal_candidates``, the sampler VDS
-    proposes from, so ``p`` is the distribution the next proposal would draw from
-    (normalised over these ``n`` instead of ``curriculum.n_candidates`` candidates).
-    """
-    env, keys = trainer.base_env, trainer.keys
-    with preserved_rng(trainer):
-        # a reset state, as at a proposal; the next collection resets the env again anyway
-        td = env.reset()
-        candidates = env.sample_goal_candidates(n)[0]  # [n, 3]
-    observation = td.get(keys.observation)[0]
-    q, std, q_label = goal_values(trainer, observation, candidates)
-    p, p_label = goal_distribution(trainer, std, n, device=q.device)
-    return FetchGoalMaps(
-        env_id=getattr(env, "env_id", type(env).__name__),
-        candidates=candidates.cpu().numpy(),
-        q=q.double().cpu().numpy(),
-        probability=p.double().cpu().numpy(),
-        std=None if std is None else std.double().cpu().numpy(),
-        q_label=q_label,
-        distribution_label=p_label,
-        recent_goals=recent_training_goals(trainer).numpy(),
-        start=td.get(keys.achieved_goal)[0].cpu().numpy(),
-    )
 
 
 # ---------------------------------------------------------------------------- drawing

@@ -1,0 +1,11 @@
+# The epoch/cycle schedule and the side jobs of the training loop (src/vds_torchrl/trainers/loop.py)
+defaults:
+  - trainer_schema  # the typed schema: TrainerConfig in src/vds_torchrl/config.py
+  - _self_
+
+n_epochs: ${env.n_epochs}  # epochs of the run (the task's default); >= 1
+n_cycles: ${env.n_cycles}  # cycles per epoch (the task's default; Baselines: 50, FetchReach and mazes 10)
+n_test_rollouts: 10  # evaluation rollouts per parallel env per epoch
+progress_bar: true  # tqdm bar with steps/s and success
+checkpoint_every: 1  # epochs between checkpoints (0: only at the end)
+num_threads: null  # torch intra-op threads; null: torch's default

@@ -1,0 +1,103 @@
+"""Side jobs of the training loop as callbacks: progress bar, checkpoints, signals.
+
+The loop calls, in order of the list it is given: ``on_train_start`` once, ``on_cycle_end``
+after every cycle, ``on_epoch_end`` after every epoch's evaluation and metrics, and
+``on_train_end`` once (also when the run stops early). Figures are a callback of ``viz``
+(:class:`vds_torchrl.viz.callbacks.GoalFigures`), so this package never imports plotting code.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+
+import numpy as np
+
+
+class Callback:
+    """No-op hooks; subclasses override the ones they need. ``trainer`` is the running :class:`Trainer`."""
+
+    def on_train_start(self, trainer) -> None:
+        pass
+
+    def on_cycle_end(self, trainer) -> None:
+        pass
+
+    def on_epoch_end(self, trainer, metrics: dict[str, float]) -> None:
+        pass
+
+    def on_train_end(self, trainer) -> None:
+        pass
+
+
+class Interrupted(RuntimeError):
+    """Stopped by SIGINT/SIGTERM after writing a checkpoint."""
+
+
+class ProgressBar(Callback):
+    """tqdm bar over cycles with steps/s and train success; epoch lines go through it."""
+
+    def on_train_start(self, trainer) -> None:
+        from tqdm.auto import tqdm
+
+        self.bar = tqdm(
+            total=trainer.n_epochs * trainer.n_cycles,
+            initial=trainer.epoch * trainer.n_cycles + trainer.progress.cycle,
+            desc=f"{trainer.cfg.env.name}/{trainer.curriculum.name}",
+            unit="cycle",
+        )
+        trainer.print = self.bar.write
+        self._t0, self._steps0 = time.perf_counter(), trainer.env_steps
+
+    def on_cycle_end(self, trainer) -> None:
+        self.bar.update(1)
+        rate = (trainer.env_steps - self._steps0) / max(1e-9, time.perf_counter() - self._t0)
+        self.bar.set_postfix(steps_per_s=f"{rate:.0f}", train_success=f"{np.mean(trainer.progress.train_success):.2f}")
+
+    def on_train_end(self, trainer) -> None:
+        self.bar.close()
+        trainer.print = print
+
+
+class Checkpointer(Callback):
+    """Write ``checkpoint.pt`` every ``every`` epochs (0: never mid-run) and after the last one."""
+
+    def __init__(self, every: int) -> None:
+        self.every = int(every)
+
+    def on_epoch_end(self, trainer, metrics: dict[str, float]) -> None:
+        if (self.every and trainer.epoch % self.every == 0) or trainer.epoch == trainer.n_epochs:
+            trainer.save_checkpoint()
+
+
+class StopOnSignal(Callback):
+    """SIGINT/SIGTERM finish the current cycle, write a checkpoint and stop with :class:`Interrupted`."""
+
+    def on_train_start(self, trainer) -> None:
+        self.received: str | None = None
+        self._previous = {}
+        if threading.current_thread() is threading.main_thread():  # signals only reach the main thread
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous[sig] = signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum, frame) -> None:
+        self.received = signal.Signals(signum).name
+
+    def on_cycle_end(self, trainer) -> None:
+        if self.received is not None:
+            path = trainer.save_checkpoint()
+            raise Interrupted(
+                f"stopped by {self.received}; checkpoint {path}; continue with: vds-train resume={trainer.run_dir}"
+            )
+
+    def on_train_end(self, trainer) -> None:
+        for sig, old in self._previous.items():
+            signal.signal(sig, old)
+        self._previous = {}
+
+
+def default_callbacks(cfg) -> list[Callback]:
+    """The trainer's own side jobs for ``cfg.trainer`` (figures are added by the caller, see ``viz``)."""
+    callbacks: list[Callback] = [ProgressBar()] if cfg.trainer.progress_bar else []
+    return [*callbacks, Checkpointer(cfg.trainer.checkpoint_every), StopOnSignal()]

@@ -1,0 +1,75 @@
+"""Training episodes through a torchrl collector: one batch = one whole episode per env.
+
+``EpisodeCollector`` is torchrl's ``Collector`` (formerly ``SyncDataCollector``) over the curriculum-wrapped env with
+``frames_per_batch = num_envs * T``. Two details keep it equal to ``env.rollout(T)``, which
+this project used before and whose semantics the paper's Algorithm 1 has:
+
+* the next episode's goals are drawn when the next batch starts, after this cycle's updates
+  (a VDS proposal must see the freshly trained ensemble and policy): :class:`DeferReset`
+  hides the time-limit ``done`` from the collector's automatic reset, and the collector resets
+  every env at the start of each batch instead;
+* the collector is built at the first batch, so its initial reset is that episode's reset
+  (also after a resume, when the env's RNG streams have been restored).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.collectors import Collector
+from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.envs.transforms import Transform
+
+
+class DeferReset(Transform):
+    """Keep the collector from resetting a finished episode at once; the next batch resets it.
+
+    The stored step keeps its ``("next", "done")``; only the carried state the policy would
+    read next loses it, so ``step_and_maybe_reset`` does not reset mid-cycle.
+    """
+
+    def _post_step_mdp_hooks(self, tensordict: TensorDictBase, tensordict_: TensorDictBase):
+        for key in self.parent.done_keys:
+            done = tensordict_.get(key, None)
+            if done is not None:
+                tensordict_.set(key, torch.zeros_like(done))
+        return tensordict, tensordict_
+
+
+class EpisodeCollector:
+    """Collect one episode of ``episode_length`` steps per env per call, as ``[num_envs, T]``."""
+
+    def __init__(self, env: EnvBase, policy: TensorDictModuleBase, episode_length: int) -> None:
+        self.env = TransformedEnv(env, DeferReset(), auto_unwrap=False)  # leave the curriculum's env as it is
+        self.policy, self.episode_length = policy, int(episode_length)
+        self._collector: Collector | None = None
+
+    def _build(self) -> Collector:
+        return Collector(
+            self.env,
+            self.policy,
+            frames_per_batch=self.env.batch_size.numel() * self.episode_length,
+            total_frames=-1,  # endless: the trainer decides when to stop
+            reset_at_each_iter=False,  # the first batch uses the construction-time reset
+            track_traj_ids=False,
+            trust_policy=True,
+            # stack the steps as env.rollout does: with buffers the collector probes the policy once (an RNG draw)
+            use_buffers=False,
+            auto_register_policy_transforms=False,  # the policy is stateless: no InitTracker or recurrent state
+        )
+
+    @torch.no_grad()
+    def collect(self) -> TensorDictBase:
+        """The next batch of whole episodes, ``[num_envs, T]``."""
+        if self._collector is None:
+            self._collector = self._build()
+            batch = self._collector.next()
+            self._collector.reset_at_each_iter = True  # from now on, each batch starts with a reset
+            return batch
+        return self._collector.next()
+
+    def shutdown(self) -> None:
+        if self._collector is not None:
+            self._collector.shutdown(close_env=False)
+            self._collector = None

@@ -1,0 +1,227 @@
+"""The training loop of Baselines HER, written once: epochs of cycles of collect, store, update.
+
+``vds-train``, the tests and the benchmarks all run :meth:`Trainer.train`. Per cycle: one
+episode per training env (a torchrl collector over the curriculum-wrapped env), stored whole,
+normaliser update on HER samples of them, ``algo.n_batches`` agent updates, the curriculum's
+learning step, one target update. Per epoch: deterministic evaluation on the env's own goals,
+the metrics, then the callbacks (checkpoints, figures, progress).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+from tensordict import TensorDictBase
+
+from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+from vds_torchrl.replay.her import rollout_to_episodes
+from vds_torchrl.trainers.builders import build_components
+from vds_torchrl.trainers.callbacks import Callback, default_callbacks
+from vds_torchrl.trainers.checkpoint import FILENAME, load_checkpoint, resolve_checkpoint, save_atomic
+from vds_torchrl.trainers.collector import EpisodeCollector
+from vds_torchrl.trainers.metrics import make_metrics_sink, truncate_metric_files
+from vds_torchrl.trainers.state import EpochProgress, load_run_state, run_state
+
+log = logging.getLogger(__name__)
+
+
+class NonFiniteError(RuntimeError):
+    """A loss or value became NaN/inf; the message names it and the epoch."""
+
+
+class Trainer:
+    """Epoch/cycle/batch schedule of Baselines HER (SPEC section 2) over components built from ``cfg``.
+
+    ``callbacks`` default to :func:`~vds_torchrl.trainers.callbacks.default_callbacks` (progress
+    bar, checkpoints, signal handling); pass a list to replace them.
+    """
+
+    def __init__(
+        self,
+        cfg: DictConfig,
+        run_dir: str | Path,
+        keys: GoalKeys = DEFAULT_KEYS,
+        callbacks: Iterable[Callback] | None = None,
+    ) -> None:
+        self.cfg, self.keys, self.run_dir = cfg, keys, Path(run_dir)
+        c = build_components(cfg, self.run_dir, keys)
+        self.device, self.gamma = c.device, c.gamma
+        self.base_env, self.eval_env = c.train_env, c.eval_env
+        self.agent, self.replay, self.curriculum = c.agent, c.replay, c.curriculum
+        self.T = self.base_env.max_episode_steps
+        self.n_epochs, self.n_cycles = int(cfg.trainer.n_epochs), int(cfg.trainer.n_cycles)
+        self.train_env = self.curriculum.wrap_env(self.base_env)
+        self.collector = EpisodeCollector(self.train_env, self.agent.explore_policy, self.T)
+        self.callbacks = list(default_callbacks(cfg) if callbacks is None else callbacks)
+        self.epoch, self.env_steps = 0, 0
+        self.progress = EpochProgress()
+        self.wandb_run_id: str | None = None
+        self.logger = None  # the metrics sink, open while train() runs
+        self.print = print  # epoch lines (the progress bar swaps in its own writer)
+        self._t_epoch: float | None = None
+
+    # ------------------------------------------------------------------ one cycle
+    def collect(self) -> TensorDictBase:
+        """One episode per training env with exploration; returns the ``[B, T]`` rollout."""
+        rollout = self.collector.collect()
+        self.env_steps += rollout.numel()
+        return rollout
+
+    def store(self, rollout: TensorDictBase) -> None:
+        """Store whole episodes, then update the normaliser as Baselines does (on HER samples of them)."""
+        rows = self.replay.extend(rollout_to_episodes(rollout, self.keys))
+        sample = self.replay.sample_from(torch.as_tensor(rows, device=self.device).view(-1), rollout.numel())
+        self.agent.update_normalizer(sample.get(self.keys.observation), sample.get(self.keys.desired_goal))
+
+    def update(self) -> dict[str, float]:
+        """``algo.n_batches`` agent updates; their mean losses."""
+        losses = [self.agent.update(self.replay.sample()) for _ in range(self.cfg.algo.n_batches)]
+        return {k: v.item() for k, v in torch.stack(losses).mean().items()}
+
+    def run_cycle(self, progress: EpochProgress | None = None) -> None:
+        """Collect, store, update, let the curriculum learn, update targets."""
+        progress = self.progress if progress is None else progress
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            rollout = self.collect()
+        progress.train_success.append(rollout.get(("next", self.keys.is_success))[:, -1].double().mean().item())
+        self.store(rollout)
+        t1 = time.perf_counter()
+        losses = self.update()
+        t2 = time.perf_counter()
+        curriculum_stats = {k: float(v) for k, v in self.curriculum.train_cycle(self.replay).items()}
+        self.agent.target_updater.step()
+        t3 = time.perf_counter()
+        for key, value in {**losses, **{f"curriculum/{k}": v for k, v in curriculum_stats.items()}}.items():
+            if not math.isfinite(value):
+                raise NonFiniteError(
+                    f"non-finite {key} ({value}) at epoch {self.epoch + 1}, cycle {progress.cycle + 1}; "
+                    f"the last good checkpoint {self.run_dir / FILENAME} is kept"
+                )
+        progress.add("train", losses, self.cfg.algo.n_batches)
+        progress.add("curriculum", curriculum_stats, 1)
+        progress.add_time("time/collect_s", t1 - t0)
+        progress.add_time("time/update_s", t2 - t1)
+        progress.add_time("time/curriculum_s", t3 - t2)
+        progress.cycle += 1
+
+    # ------------------------------------------------------------------ evaluation and epoch metrics
+    @torch.no_grad()
+    def evaluate(self) -> tuple[float, float]:
+        """Last-step success of deterministic rollouts on the env's own uniform goals.
+
+        Also returns the share of those goals already met at the first step (FetchPush: ~0.09
+        of its goals lie within 5 cm of the object at reset), the score of a policy that does nothing.
+        """
+        successes, at_start = [], []
+        for _ in range(self.cfg.trainer.n_test_rollouts):
+            r = self.eval_env.rollout(self.T, self.agent.policy, break_when_any_done=False)
+            successes.append(r.get(("next", self.keys.is_success))[:, -1].double())
+            achieved, desired = r.get(self.keys.achieved_goal)[:, 0], r.get(self.keys.desired_goal)[:, 0]
+            at_start.append(self.eval_env.family.success(achieved, desired).reshape(-1).double())
+        # float64: 18/20 must read 0.9, not 0.8999999761
+        return torch.cat(successes).mean().item(), torch.cat(at_start).mean().item()
+
+    def finish_epoch(self, progress: EpochProgress, t_epoch: float) -> dict[str, float]:
+        """Evaluate and turn the epoch's accumulators into its metrics."""
+        t_eval = time.perf_counter()
+        eval_success, eval_success_at_start = self.evaluate()
+        t_end = time.perf_counter()
+        self.epoch += 1
+        metrics: dict[str, float] = {
+            "epoch": self.epoch,
+            "env_steps": self.env_steps,
+            "eval/success_rate": eval_success,
+            "eval/success_at_start": eval_success_at_start,
+            "train/success_rate": float(np.mean(progress.train_success)) if progress.train_success else float("nan"),
+        }
+        metrics.update({k: progress.sums[k] / max(1, progress.counts[k]) for k in progress.sums})
+        metrics.update({f"curriculum/{k}": v for k, v in self.curriculum.epoch_metrics().items()})
+        metrics.update(progress.times)
+        epoch_s = t_end - t_epoch + progress.elapsed_before
+        metrics.update(
+            {
+                "time/epoch_s": epoch_s,
+                "time/eval_s": t_end - t_eval,
+                "time/env_steps_per_s": self.n_cycles * self.T * self.cfg.env.num_envs / epoch_s,
+            }
+        )
+        return metrics
+
+    # ------------------------------------------------------------------ the loop
+    def train(self, epochs: int | None = None) -> list[dict[str, float]]:
+        """Run the remaining epochs (at most ``epochs`` of them); returns their metrics.
+
+        Metrics go to ``metrics.jsonl`` and the ``logger.backends`` sinks. SIGINT/SIGTERM finish
+        the current cycle, write a checkpoint and stop (:class:`~vds_torchrl.trainers.callbacks.Interrupted`);
+        ``vds-train resume=<run dir>`` continues from there.
+        """
+        last = self.n_epochs if epochs is None else min(self.n_epochs, self.epoch + epochs)
+        self.logger = make_metrics_sink(self.cfg, self.run_dir, self.wandb_run_id)
+        self.wandb_run_id = self.logger.wandb_run_id or self.wandb_run_id
+        history = []
+        try:
+            self._call("on_train_start")
+            while self.epoch < last:
+                self._t_epoch = time.perf_counter()
+                while self.progress.cycle < self.n_cycles:
+                    self.run_cycle(self.progress)
+                    self._call("on_cycle_end")
+                metrics = self.finish_epoch(self.progress, self._t_epoch)
+                self.progress, self._t_epoch = EpochProgress(), None
+                self.logger.log(metrics)
+                history.append(metrics)
+                self.print(
+                    f"epoch {metrics['epoch']} | env_steps {metrics['env_steps']} | eval/success_rate "
+                    f"{metrics['eval/success_rate']:.3f} | {metrics['time/env_steps_per_s']:.0f} steps/s"
+                )
+                self._call("on_epoch_end", metrics)
+        finally:
+            self._call("on_train_end")
+            self.logger.close()
+        return history
+
+    def _call(self, hook: str, *args) -> None:
+        for callback in self.callbacks:
+            getattr(callback, hook)(self, *args)
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict:
+        """Everything needed to continue this run exactly (tensors and plain values only)."""
+        return run_state(self)
+
+    def load_state_dict(self, state: dict) -> None:
+        load_run_state(self, state)
+
+    def save_checkpoint(self) -> Path:
+        """Write ``checkpoint.pt`` atomically; on failure (e.g. disk full) the previous one stays."""
+        path = self.run_dir / FILENAME
+        if self._t_epoch is not None:  # stopped mid-epoch: the time spent so far belongs to the epoch
+            now = time.perf_counter()
+            self.progress.elapsed_before += now - self._t_epoch
+            self._t_epoch = now
+        try:
+            return save_atomic(self.state_dict(), path)
+        except OSError as err:
+            log.error("could not write checkpoint %s (%s); the previous checkpoint is intact", path, err)
+            raise
+
+    def resume_from(self, path: str | Path) -> None:
+        """Load a checkpoint and cut the run folder's metric files back to its epoch."""
+        path = resolve_checkpoint(path)
+        self.load_state_dict(load_checkpoint(path))
+        truncate_metric_files(self.run_dir, self.epoch, self.env_steps)
+        log.info("resumed %s at epoch %d, cycle %d", path, self.epoch, self.progress.cycle)
+
+    def close(self) -> None:
+        """Shut the collector and the envs down (worker processes of ``env.workers=true`` included)."""
+        self.collector.shutdown()
+        for env in (self.base_env, self.eval_env):  # TransformedEnv.close would not reach the base env
+            env.close(raise_if_closed=False)

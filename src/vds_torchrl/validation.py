@@ -1,0 +1,166 @@
+"""Checks of a composed run config that its types cannot express (ranges, cross-field rules).
+
+Hydra and the schemas of :mod:`vds_torchrl.config` already refuse unknown keys, wrong types and
+unknown enum choices; :func:`validate_config` checks the rest once, at start, before any env or
+network is built. The rules are one table, :data:`RULES`: a key, a check and a hint, so a
+failure is always the one line ``<key>=<value>: set <rule> (<hint>)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from vds_torchrl.errors import ConfigError
+
+__all__ = ["RULES", "Check", "Rule", "validate_config"]
+
+
+@dataclass(frozen=True)
+class Check:
+    """``ok(value, cfg)`` holds for a valid value; ``rule(key, cfg)`` says what to set instead."""
+
+    ok: Callable[[Any, DictConfig], bool]
+    rule: Callable[[str, DictConfig], str]
+
+
+@dataclass(frozen=True)
+class Rule:
+    key: str  # dotted config key
+    check: Check
+    hint: str = ""  # the usual value, in parentheses after the rule
+    when: Callable[[DictConfig], bool] | None = None  # only for configs that use the key
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def at_least(low: int | float) -> Check:
+    return Check(lambda v, _: _number(v) and v >= low, lambda key, _: f"{key} >= {low}")
+
+
+def positive() -> Check:
+    return Check(lambda v, _: _number(v) and v > 0, lambda key, _: f"{key} > 0")
+
+
+def within(low: float, high: float, closed: bool) -> Check:
+    """``low <= v <= high`` (``closed``) or ``low < v < high``."""
+    if closed:
+        return Check(lambda v, _: _number(v) and low <= v <= high, lambda key, _: f"{low} <= {key} <= {high}")
+    return Check(lambda v, _: _number(v) and low < v < high, lambda key, _: f"{low} < {key} < {high}")
+
+
+def optional(check: Check) -> Check:
+    """``check``, or null."""
+    return Check(lambda v, cfg: v is None or check.ok(v, cfg), lambda key, cfg: f"{check.rule(key, cfg)} or null")
+
+
+def at_most_key(other: str) -> Check:
+    """``v <= cfg.<other>``."""
+    return Check(
+        lambda v, cfg: _number(v) and v <= OmegaConf.select(cfg, other),
+        lambda key, cfg: f"{key} <= {other}={OmegaConf.select(cfg, other)}",
+    )
+
+
+def registered(names: Callable[[], list[str]]) -> Check:
+    """A name of a component registry (looked up when checked, so late registrations count)."""
+    return Check(lambda v, _: v in names(), lambda key, _: f"{key} to one of {', '.join(names())}")
+
+
+def _algorithms() -> list[str]:
+    from vds_torchrl.algorithms import ALGORITHMS
+
+    return ALGORITHMS.names()
+
+
+def _curricula() -> list[str]:
+    from vds_torchrl.curriculum import CURRICULA
+
+    return CURRICULA.names()
+
+
+def _env_ids() -> list[str]:
+    from vds_torchrl.envs.registry import ENVS
+
+    return [spec.id for _, spec in ENVS.items()]
+
+
+def _vds(cfg: DictConfig) -> bool:
+    """The curriculum trains a value ensemble (the ``curriculum.ensemble_*`` keys matter)."""
+    return cfg.curriculum.method == "vds"
+
+
+#: every numeric and registry-choice field of the schemas, in the order a config is read
+RULES: tuple[Rule, ...] = (
+    Rule("seed", at_least(0), "gymnasium seeds are non-negative"),
+    Rule("env.id", registered(_env_ids), "choose the task with env=<name> instead"),
+    Rule("env.num_envs", at_least(1), "default: 2"),
+    Rule("env.max_episode_steps", at_least(1), "the task's T: 50, 100 for hand_manipulate_*"),
+    Rule("env.n_cycles", at_least(1), "Baselines: 50, 10 for FetchReach and the mazes"),
+    Rule("env.n_epochs", at_least(1), "the task's default: 50, 5 for FetchReach"),
+    Rule("algo.name", registered(_algorithms), "default: ddpg"),
+    Rule("algo.hidden", at_least(1), "Baselines: 256"),
+    Rule("algo.layers", at_least(1), "Baselines: 3"),
+    Rule("algo.lr_actor", positive(), "Baselines: 1e-3"),
+    Rule("algo.lr_critic", positive(), "Baselines: 1e-3"),
+    Rule("algo.polyak", within(0, 1, closed=False), "Baselines: 0.95"),
+    Rule("algo.gamma", optional(within(0, 1, closed=False)), "null: 1 - 1/T"),
+    Rule("algo.action_l2", at_least(0), "Baselines: 1.0"),
+    Rule("algo.buffer_size", at_least(1), "Baselines: 1000000"),
+    Rule("algo.replay_memory_budget_gb", at_least(0), "default: 8.0"),
+    Rule("algo.batch_size", at_least(1), "Baselines: 256"),
+    Rule("algo.batch_size", at_most_key("algo.buffer_size"), "Baselines: 256"),
+    Rule("algo.n_batches", at_least(1), "Baselines: 40"),
+    Rule("algo.her.replay_k", at_least(0), "relabel probability 1 - 1/(1 + k) in [0, 1); Baselines: 4"),
+    Rule("algo.normalizer.eps", positive(), "Baselines: 0.01"),
+    Rule("algo.normalizer.clip", positive(), "Baselines: 5.0"),
+    Rule("algo.normalizer.clip_obs", positive(), "Baselines: 200.0"),
+    Rule("algo.exploration.random_eps", within(0, 1, closed=True), "Baselines: 0.3"),
+    Rule("algo.exploration.noise_eps", within(0, 1, closed=True), "Baselines: 0.2"),
+    Rule("curriculum.method", registered(_curricula), "or pick a preset: curriculum=uniform | vds | vds_light"),
+    Rule("curriculum.ensemble_size", at_least(2), "one member cannot disagree; paper: 3", when=_vds),
+    Rule("curriculum.n_candidates", at_least(1), "paper: 1000", when=_vds),
+    Rule("curriculum.ensemble_batch_size", at_least(1), "paper: 1000, vds_light: 256", when=_vds),
+    Rule("curriculum.ensemble_n_batches", at_least(0), "paper: 100, vds_light: 40", when=_vds),
+    Rule("curriculum.ensemble_lr", positive(), "paper: 1e-3", when=_vds),
+    Rule("trainer.n_epochs", at_least(1), "default: env.n_epochs"),
+    Rule("trainer.n_cycles", at_least(1), "default: env.n_cycles"),
+    Rule("trainer.n_test_rollouts", at_least(1), "default: 10"),
+    Rule("trainer.checkpoint_every", at_least(0), "0: only at the end; default: 1"),
+    Rule("trainer.num_threads", optional(at_least(1)), "null: torch's default"),
+    Rule("viz.every", at_least(0), "0: off"),
+    Rule("viz.grid", at_least(2), "default: 41"),
+)
+
+
+def show(value: Any) -> str:
+    """A value as it is written in an override: ``null``, ``true``, ``identity``, ``1.5``."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, Enum):
+        return str(value.value)
+    return str(value)
+
+
+def validate_config(cfg: DictConfig, rules: tuple[Rule, ...] = RULES) -> None:
+    """Raise :class:`~vds_torchrl.errors.ConfigError` with ``<key>=<value>: <fix>`` for the first bad setting."""
+    for rule in rules:
+        try:
+            if rule.when is not None and not rule.when(cfg):
+                continue
+            value = OmegaConf.select(cfg, rule.key, throw_on_missing=True)
+        except OmegaConfBaseException as err:  # a missing (???) value or a broken interpolation
+            raise ConfigError(f"{rule.key}=???: set {rule.key} ({str(err).splitlines()[0]})") from None
+        if not rule.check.ok(value, cfg):
+            hint = f" ({rule.hint})" if rule.hint else ""
+            raise ConfigError(f"{rule.key}={show(value)}: set {rule.check.rule(rule.key, cfg)}{hint}")

@@ -1,0 +1,95 @@
+"""The shape of the package: small files, no import circle, registries that match ``conf/``."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import vds_torchrl
+from vds_torchrl.algorithms import ALGORITHMS
+from vds_torchrl.config import config_dir
+from vds_torchrl.curriculum import CURRICULA
+from vds_torchrl.envs.registry import ENVS
+
+SRC = Path(vds_torchrl.__file__).parent
+MODULES = sorted(
+    ".".join(("vds_torchrl", *p.relative_to(SRC).with_suffix("").parts)).removesuffix(".__init__")
+    for p in SRC.rglob("*.py")
+)
+
+
+@pytest.mark.parametrize("path", sorted(SRC.rglob("*.py")), ids=lambda p: str(p.relative_to(SRC)))
+def test_no_source_file_over_400_lines(path: Path) -> None:
+    assert len(path.read_text().splitlines()) <= 400
+
+
+def _top_level_imports(path: Path) -> set[str]:
+    """Package modules imported at module level (function-level imports are deliberate deferrals)."""
+    names = set()
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("vds_torchrl"):
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(a.name for a in node.names if a.name.startswith("vds_torchrl"))
+    return names
+
+
+def test_no_import_circle() -> None:
+    """The module-level import graph of the package is acyclic (``trainers`` never reaches ``viz``)."""
+    graph = {}
+    for path in SRC.rglob("*.py"):
+        name = ".".join(("vds_torchrl", *path.relative_to(SRC).with_suffix("").parts)).removesuffix(".__init__")
+        graph[name] = {m for m in _top_level_imports(path) if m in MODULES and m != name}
+    state: dict[str, int] = {}
+
+    def visit(node: str, stack: list[str]) -> None:
+        state[node] = 1
+        for nxt in graph.get(node, ()):
+            if state.get(nxt) == 1:
+                raise AssertionError("import circle: " + " -> ".join([*stack, node, nxt]))
+            if nxt not in state:
+                visit(nxt, [*stack, node])
+        state[node] = 2
+
+    for node in graph:
+        if node not in state:
+            visit(node, [])
+    reachable, todo = set(), ["vds_torchrl.trainers"]
+    while todo:
+        for nxt in graph.get(todo.pop(), ()):
+            if nxt not in reachable:
+                reachable.add(nxt)
+                todo.append(nxt)
+    assert not {m for m in reachable if m.startswith("vds_torchrl.viz")}
+
+
+@pytest.mark.slow  # ~3 s a module (each imports torch); the AST check above runs in the default suite
+def test_every_module_imports_alone() -> None:
+    """Each module imports in a fresh interpreter of its own (no hidden order dependence)."""
+    code = "import importlib, sys\nfor m in sys.argv[1:]:\n    importlib.import_module(m)\n"
+    failures = []
+    for module in MODULES:
+        out = subprocess.run([sys.executable, "-c", code, module], capture_output=True, text=True, timeout=120)
+        if out.returncode:
+            failures.append(f"{module}: {out.stderr.strip().splitlines()[-1]}")
+    assert not failures, failures
+
+
+@pytest.mark.parametrize(
+    ("group", "registry", "field"),
+    [("env", ENVS, None), ("algo", ALGORITHMS, "name"), ("curriculum", CURRICULA, "method")],
+)
+def test_conf_groups_match_the_registries(compose, group, registry, field) -> None:
+    """Every yaml of a group selects a registered component, and every component has a yaml."""
+    choices = sorted(p.stem for p in (Path(config_dir()) / group).glob("*.yaml"))
+    selected = set()
+    for choice in choices:
+        node = compose([f"{group}={choice}"])[group]
+        key = node.name if field is None else node[field]
+        assert key in registry, f"conf/{group}/{choice}.yaml selects {key!r}, which is not registered"
+        selected.add(key)
+    assert selected == set(registry.names())
