@@ -7,7 +7,10 @@ whole ``env.rollout(T)`` calls (the reset included, as in training):
 - ``ours``: :class:`RoboticsGoalEnv`, in-process (the default training env);
 - ``torchrl_serial``: torchrl ``SerialEnv`` over ``GymEnv`` (what a torchrl user would write);
 - ``workers``: :class:`WorkerGoalEnv` (``env.workers=true``: torchrl ``ParallelEnv`` workers);
-- ``torchrl_parallel``: torchrl ``ParallelEnv`` over ``GymEnv``.
+- ``torchrl_parallel``: torchrl ``ParallelEnv`` over ``GymEnv``;
+- ``collector`` against ``rollout``: the trainer's :class:`EpisodeCollector` (torchrl ``Collector``,
+  one batch = one episode per env) against ``env.rollout(T, policy)``, the collection path it
+  replaced, on the same env and random policy, timed in alternating rounds.
 
 torchrl's ``GymEnv`` here keeps gymnasium's float64 and reads no ``is_success``, so it does
 less than ours; the ratios are conservative. Worker figures depend on free cores: on a
@@ -17,7 +20,9 @@ less than ours; the ratios are conservative. Worker figures depend on free cores
 
 Writes ``benchmarks/results/env_step.json`` (``ours_steps_per_s``, ``torchrl_serial_steps_per_s``,
 ``ratio_vs_torchrl_serial``, ``workers_steps_per_s``, ``torchrl_parallel_steps_per_s``,
-``ratio_workers_vs_torchrl_parallel``, ``raw_steps_per_s``, ``ratio_vs_raw``).
+``ratio_workers_vs_torchrl_parallel``, ``raw_steps_per_s``, ``ratio_vs_raw``,
+``collector_steps_per_s``, ``rollout_steps_per_s``, ``collector_overhead`` = rollout / collector - 1;
+the architecture issue's limit is 5%).
 """
 
 from __future__ import annotations
@@ -56,6 +61,36 @@ def time_rollouts(env, episodes: int) -> float:
         td = env.rollout(T, break_when_any_done=False)
     dt = time.perf_counter() - t0
     return episodes * td.numel() / dt
+
+
+def time_collector_vs_rollout(num_envs: int, episodes: int, rounds: int = 5) -> tuple[float, float]:
+    """Env steps per second of the trainer's collector and of ``env.rollout``, alternating rounds."""
+    from torchrl.envs.utils import RandomPolicy
+
+    from vds_torchrl.trainers.collector import EpisodeCollector
+
+    env = RoboticsGoalEnv(ENV_ID, num_envs=num_envs)
+    env.set_seed(0)
+    policy = RandomPolicy(env.full_action_spec)
+    collector = EpisodeCollector(env, policy, T)
+    collector.collect()  # warm-up, builds the torchrl collector
+    env.rollout(T, policy, break_when_any_done=False)
+    spent = {"collector": 0.0, "rollout": 0.0}
+    per_round = max(1, episodes // rounds)
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for _ in range(per_round):
+            collector.collect()
+        t1 = time.perf_counter()
+        for _ in range(per_round):
+            env.rollout(T, policy, break_when_any_done=False)
+        t2 = time.perf_counter()
+        spent["collector"] += t1 - t0
+        spent["rollout"] += t2 - t1
+    collector.shutdown()
+    env.close()
+    steps = rounds * per_round * T * num_envs
+    return steps / spent["collector"], steps / spent["rollout"]
 
 
 def time_raw(num_envs: int, episodes: int) -> float:
@@ -105,18 +140,22 @@ def main() -> None:
     result["torchrl_parallel_steps_per_s"] = time_rollouts(parallel, episodes)
     parallel.close()
 
+    result["collector_steps_per_s"], result["rollout_steps_per_s"] = time_collector_vs_rollout(n, 2 * episodes)
+    result["collector_overhead"] = result["rollout_steps_per_s"] / result["collector_steps_per_s"] - 1.0
     result["ratio_vs_torchrl_serial"] = result["ours_steps_per_s"] / result["torchrl_serial_steps_per_s"]
     result["ratio_workers_vs_torchrl_parallel"] = result["workers_steps_per_s"] / result["torchrl_parallel_steps_per_s"]
     result["ratio_vs_raw"] = result["ours_steps_per_s"] / result["raw_steps_per_s"]
     result.update(torch=torch.__version__, cpu_count=os.cpu_count())
+    result["cpu_capability"] = torch.backends.cpu.get_cpu_capability()
     result["machine"] = platform.machine()
     result["torch_threads"] = torch.get_num_threads()
-    for name in ("raw", "ours", "torchrl_serial", "workers", "torchrl_parallel"):
+    for name in ("raw", "ours", "torchrl_serial", "workers", "torchrl_parallel", "collector", "rollout"):
         print(f"  {name:17s} {result[f'{name}_steps_per_s']:8.0f} env-steps/s")
     print(
         f"  ours / torchrl SerialEnv(GymEnv) {result['ratio_vs_torchrl_serial']:.2f}x; "
         f"workers / torchrl ParallelEnv(GymEnv) {result['ratio_workers_vs_torchrl_parallel']:.2f}x; "
-        f"ours / raw loop {result['ratio_vs_raw']:.2f}"
+        f"ours / raw loop {result['ratio_vs_raw']:.2f}; "
+        f"collector vs env.rollout: {100 * result['collector_overhead']:+.1f}% time (limit +5%)"
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")

@@ -91,5 +91,5 @@ def test_mazes_refuse_worker_processes():
 
 
 def test_unknown_env_id_lists_choices():
-    with pytest.raises(ValueError, match="unknown env id 'FetchFoo-v4'.*FetchReach-v4"):
+    with pytest.raises(ValueError, match="env.id=FetchFoo-v4: unknown env id.*FetchReach-v4"):
         make_env("FetchFoo-v4")

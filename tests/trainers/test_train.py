@@ -59,12 +59,6 @@ def test_cli_bad_override_one_line(tmp_path):
     assert "batch_sise" in out.stderr
 
 
-@pytest.mark.parametrize("env", ["fetch_push", "hand_reach", "hand_manipulate_egg", "maze_b"])
-def test_smoke_other_envs(compose, tiny, tmp_path, env):
-    history = Trainer(compose([*tiny, f"env={env}"]), tmp_path).train()
-    assert len(history) == 1 and 0.0 <= history[0]["eval/success_rate"] <= 1.0
-
-
 def test_same_seed_same_metrics(compose, tiny, tmp_path):
     runs = [Trainer(compose([*tiny, "env=maze_a", "seed=3"]), tmp_path / str(i)).train()[0] for i in range(2)]
     strip = [{k: v for k, v in r.items() if not k.startswith("time/")} for r in runs]

@@ -18,6 +18,6 @@ mem_gb: 4  # sbatch --mem in GB: ~0.6 GB of process plus the 1e6-transition buff
 nodes: 1
 tasks_per_node: 1
 array_parallelism: 64  # at most this many runs of the sweep at once
-max_num_timeout: 0  # resubmissions after a timeout (the trainer does not resume from checkpoint.pt yet)
+max_num_timeout: 0  # resubmissions after a timeout; with resume=auto a resubmitted run continues from its checkpoint.pt
 setup:  # lines of the sbatch script before srun (e.g. `source /path/to/.venv/bin/activate`)
   - export OMP_NUM_THREADS=$SLURM_CPUS_PER_TASK

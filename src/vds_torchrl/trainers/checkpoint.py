@@ -156,12 +156,3 @@ def set_rng_state(state: dict[str, Any]) -> None:
     np.random.set_state((n["name"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
     p = state["python"]
     random.setstate((p["version"], tuple(int(x) for x in p["internal"].tolist()), p["gauss"]))
-
-
-def numpy_generator_state(gen: np.random.Generator) -> dict[str, Any]:
-    """A numpy Generator's bit-generator state (plain dicts/ints/strings)."""
-    return gen.bit_generator.state
-
-
-def set_numpy_generator_state(gen: np.random.Generator, state: dict[str, Any]) -> None:
-    gen.bit_generator.state = state
