@@ -4,9 +4,10 @@ Schedule (Baselines HER): 2 envs, cycles of 100 env steps (one 50-step episode p
 env) followed by 40 DDPG updates of batch 256 and one target update. Measured in one
 process, in interleaved rounds so that a load change on the machine hits all of them:
 
-* ``ours``: ``Trainer(cfg).train_epoch()`` (env=fetch_push, uniform curriculum); the
-  rate counts the cycles only (collect + store + updates + target update, from the
-  trainer's ``time/*`` metrics), not the epoch's evaluation rollouts (reported apart).
+* ``ours``: ``Trainer(cfg, callbacks=[]).train(epochs=1)``, the loop ``vds-train`` runs
+  (env=fetch_push, uniform curriculum, torchrl collector); the rate counts the cycles only
+  (collect + store + updates + target update, from the trainer's ``time/*`` metrics), not the
+  epoch's evaluation rollouts (reported apart).
 * ``roofline``: the unwrapped gymnasium-robotics env's ``step`` with random actions
   (``t_env``) and one DDPG update written directly in torch on the same networks
   (3 x 256 actor and critic, batch 256, Adam, clipped TD target from target nets,
@@ -478,6 +479,9 @@ def main() -> None:
 
     result: dict[str, object] = {"env_id": ENV_ID, "quick": args.quick, "clock": "wall"}
     result.update({k: v for k, v in wall.items() if k != "breakdown"})
+    result.setdefault("sb3_env_steps_per_s", None)  # the keys stay when SB3 is not installed
+    result.setdefault("ratio_vs_sb3", None)
+    result["measured"] = "Trainer.train(epochs=1), the production loop of vds-train (no callbacks)"
     result["target_ratio_vs_roofline"] = TARGET_VS_ROOFLINE
     if sb3 is not None:
         import stable_baselines3
@@ -507,6 +511,7 @@ def main() -> None:
                 if k in per_round
             },
             "torch": torch.__version__,
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(),
             "cpu_count": os.cpu_count(),
             "machine": platform.processor() or platform.machine(),
             "load_average_start": load_start,

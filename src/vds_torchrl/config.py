@@ -111,14 +111,14 @@ class CurriculumConfig:
     ensemble_lr: float = 1e-3  # Adam learning rate of each member (vds)
 
 
-class LoggerBackend(str, Enum):
+class LoggerBackend(Choice):
     """A metrics sink besides ``metrics.jsonl`` (always written): one torchrl logger each."""
 
     csv = "csv"  # torchrl CSVLogger: <run>/csv/scalars/<key>.csv
     wandb = "wandb"  # torchrl WandbLogger: <run>/wandb/
 
 
-class WandbMode(str, Enum):
+class WandbMode(Choice):
     offline = "offline"  # local files only; `wandb sync` uploads them later
     online = "online"  # live sync (falls back to offline when wandb cannot reach its server)
     disabled = "disabled"  # wandb calls do nothing

@@ -7,6 +7,7 @@ orders tasks by them and the tests parametrise over them.
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Iterator
 from typing import Generic, TypeVar
 
@@ -54,3 +55,13 @@ class Registry(Generic[T]):
 
     def items(self) -> list[tuple[str, T]]:
         return list(self._entries.items())
+
+
+def load_object(path: str):
+    """``"package.module:attr"`` -> the object; entries name their code this way so that reading a
+    registry (composing a config, ``vds-train --help``) does not import torch."""
+    module, _, attr = path.partition(":")
+    obj = importlib.import_module(module)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    return obj

@@ -93,3 +93,22 @@ def test_conf_groups_match_the_registries(compose, group, registry, field) -> No
         assert key in registry, f"conf/{group}/{choice}.yaml selects {key!r}, which is not registered"
         selected.add(key)
     assert selected == set(registry.names())
+
+
+def test_registry_entries_load_their_code() -> None:
+    """Entries name their code as ``module:attr`` strings; each resolves to what the builders call."""
+    for _, spec in ALGORITHMS.items():
+        assert callable(spec.agent_class().from_config)
+    for _, spec in CURRICULA.items():
+        assert callable(spec.builder())
+
+
+def test_composing_a_config_does_not_import_torch() -> None:
+    """``vds-train --cfg job`` and bad-override errors need only Hydra and the registries."""
+    code = (
+        "import sys; from vds_torchrl.config import compose_config; compose_config(['curriculum=vds']);"
+        "print('torch' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"

@@ -1,6 +1,7 @@
 """Off-policy algorithms (``algo=`` config group) and their registry.
 
-An entry names the algorithm's config schema and its agent class; the agent exposes
+An entry names the algorithm's config schema and its agent class (as ``"module:Class"``, loaded
+when a run is built); the agent exposes ``from_config(cfg.algo, env, gamma, device, keys)``,
 ``policy`` (deterministic), ``explore_policy``, ``update(batch) -> TensorDict``,
 ``update_normalizer``, ``target_updater`` and ``state_dict``/``load_state_dict``.
 Adding an algorithm = one module here, one yaml under ``conf/algo/``, one line below.
@@ -10,18 +11,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from vds_torchrl.algorithms.ddpg import DDPGAgent
 from vds_torchrl.config import AlgoConfig
-from vds_torchrl.registry import Registry
+from vds_torchrl.registry import Registry, load_object
 
 
 @dataclass(frozen=True)
 class AlgorithmSpec:
     schema: type  # structured config of ``algo.*``
-    agent: type  # built with ``agent.from_config(cfg.algo, env, gamma, device, keys)``
+    agent: str  # "module:Class" of the agent
+
+    def agent_class(self) -> type:
+        return load_object(self.agent)
 
 
 ALGORITHMS: Registry[AlgorithmSpec] = Registry("algorithm", "algo.name")
-ALGORITHMS.register("ddpg", AlgorithmSpec(schema=AlgoConfig, agent=DDPGAgent))
+ALGORITHMS.register("ddpg", AlgorithmSpec(schema=AlgoConfig, agent="vds_torchrl.algorithms.ddpg:DDPGAgent"))
 
-__all__ = ["ALGORITHMS", "AlgorithmSpec", "DDPGAgent"]
+__all__ = ["ALGORITHMS", "AlgorithmSpec"]

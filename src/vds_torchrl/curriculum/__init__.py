@@ -1,7 +1,7 @@
 """Goal curricula (``curriculum=`` config group) and their registry.
 
-An entry names the curriculum's config schema and a builder
-``build(cfg, env=, agent=, replay=, gamma=, device=, keys=) -> Curriculum``.
+An entry names the curriculum's config schema and its builder (as ``"module:function"``, loaded
+when a run is built): ``build(cfg, env=, agent=, replay=, gamma=, device=, keys=) -> Curriculum``.
 Adding a curriculum = one module here, one yaml under ``conf/curriculum/``, one line below;
 a preset of an existing one (``vds_light``) is a yaml only.
 """
@@ -12,19 +12,21 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from vds_torchrl.config import CurriculumConfig
-from vds_torchrl.curriculum.base import Curriculum, UniformCurriculum, make_uniform_curriculum
-from vds_torchrl.curriculum.vds import make_vds_curriculum
-from vds_torchrl.registry import Registry
+from vds_torchrl.curriculum.base import Curriculum, UniformCurriculum
+from vds_torchrl.registry import Registry, load_object
 
 
 @dataclass(frozen=True)
 class CurriculumSpec:
     schema: type  # structured config of ``curriculum.*``
-    build: Callable[..., Curriculum]
+    build: str  # "module:function" of the builder
+
+    def builder(self) -> Callable[..., Curriculum]:
+        return load_object(self.build)
 
 
 CURRICULA: Registry[CurriculumSpec] = Registry("curriculum", "curriculum.method")
-CURRICULA.register("uniform", CurriculumSpec(schema=CurriculumConfig, build=make_uniform_curriculum))
-CURRICULA.register("vds", CurriculumSpec(schema=CurriculumConfig, build=make_vds_curriculum))
+CURRICULA.register("uniform", CurriculumSpec(CurriculumConfig, "vds_torchrl.curriculum.base:make_uniform_curriculum"))
+CURRICULA.register("vds", CurriculumSpec(CurriculumConfig, "vds_torchrl.curriculum.vds:make_vds_curriculum"))
 
 __all__ = ["CURRICULA", "Curriculum", "CurriculumSpec", "UniformCurriculum"]

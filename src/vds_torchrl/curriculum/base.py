@@ -7,7 +7,10 @@ it: it only sees the goals in the collected episodes.
 
 from __future__ import annotations
 
-from torchrl.envs import EnvBase
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the registry imports this module; reading it must not import torch
+    from torchrl.envs import EnvBase
 
 
 class Curriculum:

@@ -63,7 +63,7 @@ def discount(cfg: DictConfig, episode_length: int) -> float:
 
 def make_agent(cfg: DictConfig, env: EnvBase, gamma: float, device: torch.device, keys: GoalKeys = DEFAULT_KEYS):
     """The ``algo.name`` agent of the algorithm registry."""
-    return ALGORITHMS[cfg.algo.name].agent.from_config(cfg.algo, env, gamma, device, keys)
+    return ALGORITHMS[cfg.algo.name].agent_class().from_config(cfg.algo, env, gamma, device, keys)
 
 
 def relabel_probability(her_cfg) -> float:
@@ -108,7 +108,7 @@ def make_curriculum(cfg: DictConfig, **components) -> Curriculum:
     ``components`` are what a curriculum may use: ``env``, ``agent``, ``replay``, ``gamma``,
     ``device``, ``keys``.
     """
-    curriculum = CURRICULA[cfg.curriculum.method].build(cfg, **components)
+    curriculum = CURRICULA[cfg.curriculum.method].builder()(cfg, **components)
     curriculum.name = cfg.curriculum.name
     return curriculum
 

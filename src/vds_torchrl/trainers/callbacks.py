@@ -35,8 +35,22 @@ class Interrupted(RuntimeError):
     """Stopped by SIGINT/SIGTERM after writing a checkpoint."""
 
 
+def epoch_line(metrics: dict[str, float]) -> str:
+    return (
+        f"epoch {metrics['epoch']} | env_steps {metrics['env_steps']} | eval/success_rate "
+        f"{metrics['eval/success_rate']:.3f} | {metrics['time/env_steps_per_s']:.0f} steps/s"
+    )
+
+
+class PrintEpochs(Callback):
+    """One line per epoch on stdout (``trainer.progress_bar=false``)."""
+
+    def on_epoch_end(self, trainer, metrics: dict[str, float]) -> None:
+        print(epoch_line(metrics), flush=True)
+
+
 class ProgressBar(Callback):
-    """tqdm bar over cycles with steps/s and train success; epoch lines go through it."""
+    """tqdm bar over cycles with steps/s and train success; the epoch lines are written through it."""
 
     def on_train_start(self, trainer) -> None:
         from tqdm.auto import tqdm
@@ -47,7 +61,6 @@ class ProgressBar(Callback):
             desc=f"{trainer.cfg.env.name}/{trainer.curriculum.name}",
             unit="cycle",
         )
-        trainer.print = self.bar.write
         self._t0, self._steps0 = time.perf_counter(), trainer.env_steps
 
     def on_cycle_end(self, trainer) -> None:
@@ -55,9 +68,11 @@ class ProgressBar(Callback):
         rate = (trainer.env_steps - self._steps0) / max(1e-9, time.perf_counter() - self._t0)
         self.bar.set_postfix(steps_per_s=f"{rate:.0f}", train_success=f"{np.mean(trainer.progress.train_success):.2f}")
 
+    def on_epoch_end(self, trainer, metrics: dict[str, float]) -> None:
+        self.bar.write(epoch_line(metrics))
+
     def on_train_end(self, trainer) -> None:
         self.bar.close()
-        trainer.print = print
 
 
 class Checkpointer(Callback):
@@ -99,5 +114,5 @@ class StopOnSignal(Callback):
 
 def default_callbacks(cfg) -> list[Callback]:
     """The trainer's own side jobs for ``cfg.trainer`` (figures are added by the caller, see ``viz``)."""
-    callbacks: list[Callback] = [ProgressBar()] if cfg.trainer.progress_bar else []
+    callbacks: list[Callback] = [ProgressBar() if cfg.trainer.progress_bar else PrintEpochs()]
     return [*callbacks, Checkpointer(cfg.trainer.checkpoint_every), StopOnSignal()]

@@ -64,7 +64,6 @@ class Trainer:
         self.progress = EpochProgress()
         self.wandb_run_id: str | None = None
         self.logger = None  # the metrics sink, open while train() runs
-        self.print = print  # epoch lines (the progress bar swaps in its own writer)
         self._t_epoch: float | None = None
 
     # ------------------------------------------------------------------ one cycle
@@ -178,10 +177,6 @@ class Trainer:
                 self.progress, self._t_epoch = EpochProgress(), None
                 self.logger.log(metrics)
                 history.append(metrics)
-                self.print(
-                    f"epoch {metrics['epoch']} | env_steps {metrics['env_steps']} | eval/success_rate "
-                    f"{metrics['eval/success_rate']:.3f} | {metrics['time/env_steps_per_s']:.0f} steps/s"
-                )
                 self._call("on_epoch_end", metrics)
         finally:
             self._call("on_train_end")
