@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import pytest
 import torch
+from torchrl.objectives import SoftUpdate
 
 from vds_torchrl.modules.ensemble import EnsembleQFunction
 from vds_torchrl.modules.networks import QNet
 from vds_torchrl.modules.normalizer import RunningNormalizer
+from vds_torchrl.objectives.ensemble import EnsembleTDLoss
 
 OBS, GOAL, ACT, K = 5, 3, 2, 4
 
@@ -19,6 +21,11 @@ def _one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(n)
+
+
+def soft_update(e: EnsembleQFunction, polyak: float) -> None:
+    """The curriculum's target update: torchrl's ``SoftUpdate`` over the ensemble TD loss."""
+    SoftUpdate(EnsembleTDLoss(e, policy=None, gamma=0.98), eps=polyak).step()
 
 
 def make_ensemble(k: int = K, **kw) -> EnsembleQFunction:
@@ -136,7 +143,7 @@ def test_targets_are_separate_copies_with_polyak_update() -> None:
     # the target net still computes the old function
     torch.testing.assert_close(e(obs, goal, act, target=True), loop_reference(e, obs, goal, act, False, target=True))
     assert not torch.allclose(e(obs, goal, act, target=True), e(obs, goal, act))
-    e.update_target(0.95)
+    soft_update(e, 0.95)
     torch.testing.assert_close(e.target_params.data, old_target * 0.95 + e.params.data * 0.05)
 
 
@@ -152,7 +159,7 @@ def test_gradients_stay_within_each_member() -> None:
 def test_state_dict_round_trip() -> None:
     e = make_ensemble()
     fit_normalizer(e)
-    e.update_target(0.5)
+    soft_update(e, 0.5)
     torch.manual_seed(123)
     f = EnsembleQFunction(OBS, GOAL, ACT, max_action=2.0, num_members=K, hidden=16, layers=2)
     f.load_state_dict(e.state_dict())

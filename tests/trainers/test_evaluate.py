@@ -62,3 +62,30 @@ def test_config_of_an_older_checkpoint_gets_todays_defaults(compose, tiny, tmp_p
     with pytest.raises(CheckpointError, match=r"alien\.pt: its config does not fit this version") as err:
         evaluate_checkpoint(tmp_path / "alien.pt", episodes=2)
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "run", ["maze/runs/maze_b/uniform/seed=0", "maze/runs/maze_b/vds_light/seed=1"], ids=["uniform", "vds_light"]
+)
+def test_a_config_written_before_the_registry_refactor_still_builds(tmp_path, run):
+    """The resolved config of a committed run (written by the version before the registries) is
+    translated to today's keys: it validates, and a trainer builds from it with the same settings."""
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from vds_torchrl.trainers.checkpoint import checkpoint_config
+    from vds_torchrl.validation import validate_config
+
+    path = Path(__file__).parents[2] / "docs" / "results" / run / ".hydra" / "config.yaml"
+    old = OmegaConf.load(path)
+    assert "backend" in old.logger and old.algo.her.relabel_probability is None  # the old layout
+    cfg = checkpoint_config({"config": OmegaConf.to_yaml(old)}, path)
+    validate_config(cfg)
+    assert [str(b) for b in cfg.logger.backends] == [old.logger.backend]
+    assert cfg.trainer.n_epochs == (old.trainer.n_epochs or old.env.n_epochs)
+    assert cfg.trainer.n_cycles == (old.trainer.n_cycles or old.env.n_cycles)
+    assert cfg.algo.her.replay_k == old.algo.her.replay_k and cfg.curriculum.method == old.curriculum.name
+    assert cfg.env.max_episode_steps == (old.env.max_episode_steps or 50)
+    cfg.trainer.n_epochs, cfg.algo.buffer_size, cfg.curriculum.n_candidates = 1, 10_000, 8  # build small
+    Trainer(cfg, tmp_path, callbacks=[]).close()

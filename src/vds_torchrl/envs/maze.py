@@ -155,7 +155,6 @@ class MazeFamily(DistanceThresholdFamily):
             raise ValueError(f"unknown maze {maze!r}; choose from {sorted(MAZE_LAYOUTS)}")
         self.maze_name = maze
         self.layout, start_idx = parse_layout(MAZE_LAYOUTS[maze])
-        self.start_cell = start_idx
         self.start = cell_centre(torch.tensor(start_idx))
         self.free_cells = (~self.layout).nonzero()  # [F, 2] long, (row, col)
 

@@ -37,7 +37,7 @@ class EnsembleQFunction(nn.Module):
     Attributes:
         params: online parameters, a ``TensorDictParams`` with batch size ``[K]``.
         target_params: target parameters (buffers, same structure); only changed by
-            :meth:`update_target` or a torchrl ``SoftUpdate`` of the ensemble loss.
+            a torchrl ``SoftUpdate`` of the ensemble loss (the curriculum's target update).
         normalizer: the K running obs/goal normalisers; online and target nets of a
             member share it (as the DDPG critic and its target share the agent's).
     """
@@ -95,11 +95,6 @@ class EnsembleQFunction(nn.Module):
         params = self.target_params if target else self.params
         # vmap is built per call (cheap) rather than cached, so copies of the module stay self-contained
         return torch.vmap(self._member_forward, in_dims=(0, 0, 0))(params, x, action)
-
-    @torch.no_grad()
-    def update_target(self, polyak: float) -> None:
-        """``target = polyak * target + (1 - polyak) * online`` for all members, one fused lerp."""
-        self.target_params.data.lerp_(self.params.data, 1.0 - polyak)
 
     def member(self, index: int, target: bool = False) -> QNet:
         """A standalone copy of member ``index``'s network (for inspection and reference checks)."""

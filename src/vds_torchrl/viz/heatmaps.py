@@ -1,26 +1,11 @@
 """Goal-space figures of a run (the paper's Figure 4, "Does VDS sample meaningful goals?").
 
-For the 2-d mazes, one PNG per call with three panels over a ``grid x grid`` lattice of
-goals covering ``[-1, 1]^2`` (pixel centres; goals inside wall cells are masked):
-
-(i)   success of the current deterministic policy per goal: every grid goal gets its own
-      env of one fresh batched :class:`~vds_torchrl.envs.maze.MazeEnv`, whose goal is set
-      through the goal-override contract, and the success of the last of ``T`` steps is
-      shown (the same definition as ``eval/success_rate``);
-(ii)  ``Q(s0, pi(s0, g), g)`` at the start state: the mean over the VDS value ensemble when
-      the curriculum has one, otherwise the agent's critic;
-(iii) the goal distribution of the curriculum restricted to the grid goals,
-      ``p = f(std) / sum f(std)`` with the curriculum's own ``f`` (uniform for
-      ``curriculum=uniform``), with the last 50 training goals as red dots.
-
-For the Fetch tasks (3-d goals) the figure is a top-down ``(x, y)`` projection: candidate
-goals drawn by the training env's own ``sample_goal_candidates`` at a fresh reset state,
-coloured by ``Q`` and by ``p``, plus the last training goals. Hand tasks have no figure.
-
-Rendering never changes the course of training: every random stream it touches (torch,
-numpy, python, the training env's goal streams) is restored afterwards, so a run with
-``viz.every`` on gives the same metrics as one without. The maps themselves (the arrays
-behind the panels) are computed in :mod:`vds_torchrl.viz.goal_maps`; this module draws them.
+For the 2-d mazes, one PNG per call with three panels over a ``grid x grid`` lattice of goals
+(success of the current policy, ``Q(s0, pi(s0, g), g)`` and the curriculum's goal distribution,
+each defined in :mod:`vds_torchrl.viz.goal_maps`, which computes them); for the Fetch tasks a
+top-down ``(x, y)`` view of scored candidate goals. Hand tasks have no figure. Rendering
+restores every random stream it touches, so a run with ``viz.every`` on gives the same metrics
+as one without.
 
 Command line (a run folder or a checkpoint file)::
 
