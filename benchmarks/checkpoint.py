@@ -32,7 +32,7 @@ def main() -> None:
     n_transitions = 200_000 if args.quick else 1_000_000
     cfg = compose_config(["env=fetch_push", "logger=none", f"algo.buffer_size={n_transitions}"])
     with tempfile.TemporaryDirectory() as tmp:
-        trainer = Trainer(cfg, tmp)
+        trainer = Trainer(cfg, tmp, callbacks=[])
         T, n_episodes = trainer.T, n_transitions // trainer.T
         episodes = TensorDict(
             {

@@ -194,7 +194,7 @@ def make_trainer(curriculum: str, run_dir: str, n_cycles: int, threads: int | No
     ]
     if threads:
         overrides.append(f"trainer.num_threads={threads}")
-    return Trainer(compose_cfg(curriculum, overrides), run_dir)
+    return Trainer(compose_cfg(curriculum, overrides), run_dir, callbacks=[])  # the loop alone, no checkpoints
 
 
 def bench_epochs(

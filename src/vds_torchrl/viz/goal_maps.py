@@ -178,14 +178,11 @@ def policy_success(trainer, goals: torch.Tensor) -> torch.Tensor:
     ``trainer.T`` steps; the goals enter through the goal-override contract (the env reads
     ``desired_goal`` from each step's input tensordict), exactly as curriculum goals do.
     """
-    from vds_torchrl.envs.maze import MazeEnv
+    from vds_torchrl.envs.factory import make_env
 
-    env = MazeEnv(
-        trainer.base_env.maze_name,
-        num_envs=goals.shape[0],
-        max_episode_steps=trainer.T,
-        device=trainer.device,
-        keys=trainer.keys,
+    # one copy of the run's own task per goal, built the one way every env is built
+    env = make_env(
+        trainer.cfg.env.id, num_envs=goals.shape[0], max_episode_steps=trainer.T, device=trainer.device, keys=trainer.keys
     )
     td = env.reset()
     td.set(trainer.keys.desired_goal, goals.to(env.device, torch.float32))
