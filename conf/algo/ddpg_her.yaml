@@ -1,6 +1,6 @@
 # DDPG + HER with the hyper-parameters of Baselines HER (SPEC section 3)
 defaults:
-  - ddpg_schema  # the typed schema: AlgoConfig in src/vds_torchrl/config.py
+  - /schema/algo/ddpg@_here_  # the typed schema: AlgoConfig in src/vds_torchrl/config.py
   - _self_
 
 name: ddpg  # algorithm registry entry (src/vds_torchrl/algorithms/__init__.py)

@@ -1,6 +1,6 @@
 # HER baseline: every training goal comes from the env's own uniform goal distribution
 defaults:
-  - uniform_schema  # the typed schema: CurriculumConfig in src/vds_torchrl/config.py
+  - /schema/curriculum/uniform@_here_  # the typed schema: CurriculumConfig in src/vds_torchrl/config.py
   - _self_
 
 name: uniform  # label in run names, wandb groups and plots

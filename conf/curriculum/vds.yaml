@@ -1,6 +1,6 @@
 # Value Disagreement Sampling with the paper's settings (SPEC section 3, Appendix D of the paper)
 defaults:
-  - vds_schema  # the typed schema: CurriculumConfig in src/vds_torchrl/config.py
+  - /schema/curriculum/vds@_here_  # the typed schema: CurriculumConfig in src/vds_torchrl/config.py
   - _self_
 
 name: vds  # label in run names, wandb groups and plots

@@ -1,5 +1,5 @@
 # env=fetch_slide: its id, T and schedule are the env registry's (src/vds_torchrl/envs/registry.py)
 defaults:
-  - fetch_slide_spec  # name, id, max_episode_steps, n_cycles, n_epochs from the registry
+  - /schema/env/fetch_slide@_here_  # name, id, max_episode_steps, n_cycles, n_epochs from the registry
   - _self_
 # override per task here, e.g. max_episode_steps: 100

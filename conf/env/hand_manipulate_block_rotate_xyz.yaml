@@ -1,5 +1,5 @@
 # env=hand_manipulate_block_rotate_xyz: its id, T and schedule are the env registry's (src/vds_torchrl/envs/registry.py)
 defaults:
-  - hand_manipulate_block_rotate_xyz_spec  # name, id, max_episode_steps, n_cycles, n_epochs from the registry
+  - /schema/env/hand_manipulate_block_rotate_xyz@_here_  # name, id, max_episode_steps, n_cycles, n_epochs from the registry
   - _self_
 # override per task here, e.g. max_episode_steps: 100

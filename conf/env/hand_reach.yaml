@@ -1,5 +1,5 @@
 # env=hand_reach: its id, T and schedule are the env registry's (src/vds_torchrl/envs/registry.py)
 defaults:
-  - hand_reach_spec  # name, id, max_episode_steps, n_cycles, n_epochs from the registry
+  - /schema/env/hand_reach@_here_  # name, id, max_episode_steps, n_cycles, n_epochs from the registry
   - _self_
 # override per task here, e.g. max_episode_steps: 100

@@ -1,5 +1,5 @@
 # env=maze_a: its id, T and schedule are the env registry's (src/vds_torchrl/envs/registry.py)
 defaults:
-  - maze_a_spec  # name, id, max_episode_steps, n_cycles, n_epochs from the registry
+  - /schema/env/maze_a@_here_  # name, id, max_episode_steps, n_cycles, n_epochs from the registry
   - _self_
 # override per task here, e.g. max_episode_steps: 100

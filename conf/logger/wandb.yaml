@@ -1,6 +1,6 @@
 # wandb, offline by default (no account, no network); logger.mode=online syncs
 defaults:
-  - logger_schema
+  - /schema/logger/base@_here_  # the typed schema: LoggerConfig in src/vds_torchrl/config.py
   - _self_
 
 backends: [wandb]  # torchrl loggers besides metrics.jsonl; logger.backends=[csv,wandb] adds the CSV files

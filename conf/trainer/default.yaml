@@ -1,6 +1,6 @@
 # The epoch/cycle schedule and the side jobs of the training loop (src/vds_torchrl/trainers/loop.py)
 defaults:
-  - trainer_schema  # the typed schema: TrainerConfig in src/vds_torchrl/config.py
+  - /schema/trainer/base@_here_  # the typed schema: TrainerConfig in src/vds_torchrl/config.py
   - _self_
 
 n_epochs: ${env.n_epochs}  # epochs of the run (the task's default); >= 1

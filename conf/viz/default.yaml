@@ -1,6 +1,6 @@
 # Goal-space figures during training (docs/heatmaps.md)
 defaults:
-  - viz_schema  # the typed schema: VizConfig in src/vds_torchrl/config.py
+  - /schema/viz/base@_here_  # the typed schema: VizConfig in src/vds_torchrl/config.py
   - _self_
 
 every: 0  # epochs between goal-space figures (PNG in <run>/figures, and wandb); 0: off

@@ -27,6 +27,13 @@ def fail(message: str, status: int = 2) -> None:
 def train(cfg: DictConfig) -> float:
     """Train one run; returns the final eval success rate (for Hydra sweepers)."""
     from vds_torchrl.errors import ConfigError
+    from vds_torchrl.validation import validate_config
+
+    if not cfg.resume:  # before torch is imported: a bad override fails in well under a second
+        try:
+            validate_config(cfg)
+        except ConfigError as err:
+            fail(str(err))
     from vds_torchrl.trainers import Interrupted, NonFiniteError, Trainer
     from vds_torchrl.trainers.checkpoint import (
         FILENAME,

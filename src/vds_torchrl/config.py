@@ -1,7 +1,8 @@
 """Structured configs: the schema every yaml under ``conf/`` extends.
 
-Registered in Hydra's ConfigStore as ``<group>_schema``; a yaml file of a group starts
-with ``defaults: [<group>_schema, _self_]``, so a typo or a wrong type in an override
+Stored in Hydra's ConfigStore under ``schema/<group>/<name>``, from the component registries
+(:func:`register_configs`); a yaml file of a group starts with
+``defaults: [/schema/<group>/<name>@_here_, _self_]``, so a typo or a wrong type in an override
 fails at start with Hydra's own message. Choice fields are Enums (:class:`Device`,
 :class:`Disagreement`); ranges and cross-field rules, which types cannot express, are checked
 once at start by :func:`vds_torchrl.validation.validate_config`.
@@ -166,9 +167,9 @@ class Config:
 def register_configs() -> None:
     """Register the schemas with Hydra's ConfigStore (idempotent), from the component registries.
 
-    Each env entry becomes ``env/<name>_spec`` (id, T and schedule filled in), each algorithm
-    ``algo/<name>_schema`` and each curriculum ``curriculum/<name>_schema``; the yaml files of
-    ``conf/`` start from them.
+    Each env entry becomes ``schema/env/<name>`` (id, T and schedule filled in), each algorithm
+    ``schema/algo/<name>`` and each curriculum ``schema/curriculum/<name>``; the yaml files of
+    ``conf/`` start from them (``defaults: [/schema/<group>/<name>@_here_, _self_]``).
     """
     # imported here, not at the top: the component modules import these schemas
     from vds_torchrl.algorithms import ALGORITHMS
@@ -177,7 +178,6 @@ def register_configs() -> None:
 
     cs = ConfigStore.instance()
     cs.store(name="config_schema", node=Config)
-    cs.store(group="env", name="env_schema", node=EnvConfig)
     for name, spec in ENVS.items():
         node = EnvConfig(
             name=name,
@@ -186,14 +186,15 @@ def register_configs() -> None:
             n_cycles=spec.n_cycles,
             n_epochs=spec.n_epochs,
         )
-        cs.store(group="env", name=f"{name}_spec", node=node)
+        cs.store(group="schema/env", name=name, node=node)
     for name, spec in ALGORITHMS.items():
-        cs.store(group="algo", name=f"{name}_schema", node=spec.schema(name=name))
+        cs.store(group="schema/algo", name=name, node=spec.schema(name=name))
     for name, spec in CURRICULA.items():
-        cs.store(group="curriculum", name=f"{name}_schema", node=spec.schema(name=name, method=name))
-    cs.store(group="logger", name="logger_schema", node=LoggerConfig)
-    cs.store(group="trainer", name="trainer_schema", node=TrainerConfig)
-    cs.store(group="viz", name="viz_schema", node=VizConfig)
+        cs.store(group="schema/curriculum", name=name, node=spec.schema(name=name, method=name))
+    # the groups' typed bases; under schema/ so that Hydra's list of a group's choices shows only conf/'s yaml files
+    cs.store(group="schema/logger", name="base", node=LoggerConfig)
+    cs.store(group="schema/trainer", name="base", node=TrainerConfig)
+    cs.store(group="schema/viz", name="base", node=VizConfig)
 
 
 def config_dir() -> str:

@@ -23,9 +23,13 @@ def _one_thread():
     torch.set_num_threads(n)
 
 
-def soft_update(e: EnsembleQFunction, polyak: float) -> None:
-    """The curriculum's target update: torchrl's ``SoftUpdate`` over the ensemble TD loss."""
-    SoftUpdate(EnsembleTDLoss(e, policy=None, gamma=0.98), eps=polyak).step()
+def target_updater(e: EnsembleQFunction, polyak: float) -> SoftUpdate:
+    """The curriculum's target update: torchrl's ``SoftUpdate`` over the ensemble TD loss.
+
+    Built when the ensemble is (as the curriculum builds it): ``SoftUpdate`` copies the online
+    parameters into the targets when it is constructed.
+    """
+    return SoftUpdate(EnsembleTDLoss(e, policy=None, gamma=0.98), eps=polyak)
 
 
 def make_ensemble(k: int = K, **kw) -> EnsembleQFunction:
@@ -132,6 +136,7 @@ def test_stacked_normalizer_eps_and_clip() -> None:
 
 def test_targets_are_separate_copies_with_polyak_update() -> None:
     e = make_ensemble()
+    updater = target_updater(e, 0.95)
     torch.testing.assert_close(e.target_params.data, e.params.data)
     for t, p in zip(e.target_params.values(True, True), e.params.values(True, True)):
         assert t.data_ptr() != p.data_ptr() and not t.requires_grad
@@ -143,7 +148,7 @@ def test_targets_are_separate_copies_with_polyak_update() -> None:
     # the target net still computes the old function
     torch.testing.assert_close(e(obs, goal, act, target=True), loop_reference(e, obs, goal, act, False, target=True))
     assert not torch.allclose(e(obs, goal, act, target=True), e(obs, goal, act))
-    soft_update(e, 0.95)
+    updater.step()
     torch.testing.assert_close(e.target_params.data, old_target * 0.95 + e.params.data * 0.05)
 
 
@@ -158,8 +163,12 @@ def test_gradients_stay_within_each_member() -> None:
 
 def test_state_dict_round_trip() -> None:
     e = make_ensemble()
+    updater = target_updater(e, 0.5)
     fit_normalizer(e)
-    soft_update(e, 0.5)
+    with torch.no_grad():
+        for p in e.params.values(True, True):
+            p.add_(0.1)
+    updater.step()  # targets now differ from the online nets
     torch.manual_seed(123)
     f = EnsembleQFunction(OBS, GOAL, ACT, max_action=2.0, num_members=K, hidden=16, layers=2)
     f.load_state_dict(e.state_dict())

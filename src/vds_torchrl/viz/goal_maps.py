@@ -182,7 +182,11 @@ def policy_success(trainer, goals: torch.Tensor) -> torch.Tensor:
 
     # one copy of the run's own task per goal, built the one way every env is built
     env = make_env(
-        trainer.cfg.env.id, num_envs=goals.shape[0], max_episode_steps=trainer.T, device=trainer.device, keys=trainer.keys
+        trainer.cfg.env.id,
+        num_envs=goals.shape[0],
+        max_episode_steps=trainer.T,
+        device=trainer.device,
+        keys=trainer.keys,
     )
     td = env.reset()
     td.set(trainer.keys.desired_goal, goals.to(env.device, torch.float32))
