@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import nox
 
 nox.options.sessions = ["lint", "tests"]
@@ -33,12 +35,14 @@ def lint(session: nox.Session) -> None:
 
 @nox.session
 def bench(session: nox.Session) -> None:
-    """All benchmarks in --quick mode (pass `-- --full` for the full figures)."""
+    """All benchmarks in --quick mode, written to benchmarks/results/<name>.quick.json.
+
+    The committed full-run figures (<name>.json) are left alone; pass `-- --full` to rerun
+    those instead.
+    """
     session.install("-e", ".[cpu,dev,bench]")
     quick = [] if "--full" in session.posargs else ["--quick"]
     for script in ("throughput", "her_sampling", "vds_overhead", "maze_throughput", "env_step", "checkpoint"):
         path = f"benchmarks/{script}.py"
-        import os
-
         if os.path.exists(path):
             session.run("python", path, *quick, env={"RL_WARNINGS": "0"})

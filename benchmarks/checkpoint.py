@@ -1,13 +1,15 @@
 """Checkpoint size and write time with a full 1e6-transition FetchPush replay buffer.
 
-Writes ``benchmarks/results/checkpoint.json`` with ``size_mb`` and ``write_s`` (plus the
-load time and the raw size of the stored replay tensors, the floor any format must pay).
+Writes ``benchmarks/results/checkpoint.json`` (``--quick``: ``checkpoint.quick.json``) with
+``size_mb`` and ``write_s`` (plus the load time and the raw size of the stored replay tensors,
+the floor any format must pay).
+
+    python benchmarks/checkpoint.py [--quick] [--out PATH]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import tempfile
 import time
@@ -16,13 +18,13 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
-ROOT = Path(__file__).resolve().parents[1]
+from _common import machine_info, results_path, write_result
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="2e5 transitions instead of 1e6")
-    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "checkpoint.json"))
+    parser.add_argument("--out", type=Path, default=None, help="default: results/checkpoint[.quick].json")
     args = parser.parse_args()
     os.environ.setdefault("RL_WARNINGS", "0")
     from vds_torchrl.config import compose_config
@@ -61,13 +63,13 @@ def main() -> None:
         "size_over_raw": size_mb / raw_mb,
         "n_transitions": n_transitions,
         "quick": args.quick,
+        **machine_info(),
     }
     print(
         f"checkpoint with {n_transitions:.0e} transitions: {size_mb:.1f} MB ({result['size_over_raw']:.2f}x the raw "
         f"replay tensors), written in {write_s:.2f} s, loaded in {load_s:.2f} s"
     )
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2))
+    write_result(result, results_path("checkpoint", args.quick, args.out), args.quick)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ less than ours; the ratios are conservative. Worker figures depend on free cores
 
     python benchmarks/env_step.py [--quick] [--num-envs 2] [--threads 1]
 
-Writes ``benchmarks/results/env_step.json`` (``ours_steps_per_s``, ``torchrl_serial_steps_per_s``,
+Writes ``benchmarks/results/env_step.json`` (``--quick``: ``env_step.quick.json``; ``ours_steps_per_s``, ``torchrl_serial_steps_per_s``,
 ``ratio_vs_torchrl_serial``, ``workers_steps_per_s``, ``torchrl_parallel_steps_per_s``,
 ``ratio_workers_vs_torchrl_parallel``, ``raw_steps_per_s``, ``ratio_vs_raw``,
 ``collector_steps_per_s``, ``rollout_steps_per_s``, ``collector_overhead`` = rollout / collector - 1;
@@ -28,9 +28,6 @@ the architecture issue's limit is 5%).
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import time
 from pathlib import Path
 
@@ -38,12 +35,12 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from _common import machine_info, results_path, write_result
 from vds_torchrl.envs.robotics import RoboticsGoalEnv, _register_robotics
 from vds_torchrl.envs.workers import WorkerGoalEnv
 
 ENV_ID = "FetchPush-v4"
 T = 50
-RESULTS = Path(__file__).resolve().parent / "results" / "env_step.json"
 
 
 def _gym_env():
@@ -114,7 +111,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer episodes (under a minute)")
     parser.add_argument("--num-envs", type=int, default=2)
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=Path, default=None, help="default: results/env_step[.quick].json")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     from torchrl.envs import ParallelEnv, SerialEnv
@@ -145,10 +142,7 @@ def main() -> None:
     result["ratio_vs_torchrl_serial"] = result["ours_steps_per_s"] / result["torchrl_serial_steps_per_s"]
     result["ratio_workers_vs_torchrl_parallel"] = result["workers_steps_per_s"] / result["torchrl_parallel_steps_per_s"]
     result["ratio_vs_raw"] = result["ours_steps_per_s"] / result["raw_steps_per_s"]
-    result.update(torch=torch.__version__, cpu_count=os.cpu_count())
-    result["cpu_capability"] = torch.backends.cpu.get_cpu_capability()
-    result["machine"] = platform.machine()
-    result["torch_threads"] = torch.get_num_threads()
+    result.update(machine_info())
     for name in ("raw", "ours", "torchrl_serial", "workers", "torchrl_parallel", "collector", "rollout"):
         print(f"  {name:17s} {result[f'{name}_steps_per_s']:8.0f} env-steps/s")
     print(
@@ -157,9 +151,7 @@ def main() -> None:
         f"ours / raw loop {result['ratio_vs_raw']:.2f}; "
         f"collector vs env.rollout: {100 * result['collector_overhead']:+.1f}% time (limit +5%)"
     )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_result(result, results_path("env_step", args.quick, args.out), args.quick)
 
 
 if __name__ == "__main__":

@@ -21,15 +21,13 @@ is paid once per cycle, i.e. once per 40 samples).
 
     python benchmarks/her_sampling.py [--quick] [--threads N] [--out PATH]
 
-Writes ``benchmarks/results/her_sampling.json``.
+Writes ``benchmarks/results/her_sampling.json`` (``--quick``: ``her_sampling.quick.json``).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import statistics
 import time
 import warnings
@@ -38,13 +36,14 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
+from _common import machine_info, results_path, write_result
+
 N_EPISODES, T = 20_000, 50
 OBS, GOAL, ACT = 25, 3, 4
 BATCH = 256
 BIG_BATCH = 3000
 HER_RATIO = 0.8
 DISTANCE_THRESHOLD = 0.05  # Fetch
-RESULTS = Path(__file__).resolve().parent / "results" / "her_sampling.json"
 
 
 def make_episodes(seed: int = 0) -> dict[str, torch.Tensor]:
@@ -130,7 +129,7 @@ def main() -> None:
     parser.add_argument(
         "--threads", type=int, default=None, help="torch.set_num_threads (default: leave torch's default)"
     )
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=Path, default=None, help="default: results/her_sampling[.quick].json")
     args = parser.parse_args()
     os.environ.setdefault("RL_WARNINGS", "0")
     warnings.filterwarnings("ignore", message="Got conflicting batch_sizes")  # sample(3000) on a batch_size=256 buffer
@@ -194,11 +193,8 @@ def main() -> None:
         "torchrl_cache_rebuild_ms": 1e3 * statistics.median(rebuild),
         "ours_relabelled_fraction": relabelled,
         "storage_mb": {"ours": storage_mb(ours), "torchrl": storage_mb(theirs)},
-        "torch_threads": torch.get_num_threads(),
         "threads_flag": args.threads,
-        "torch": torch.__version__,
-        "cpu_count": os.cpu_count(),
-        "machine": platform.processor() or platform.machine(),
+        **machine_info(),
         "load_average_start": load_start,
         "load_average_end": os.getloadavg()[0],
         "wall_s": time.perf_counter() - t_start,
@@ -220,9 +216,7 @@ def main() -> None:
         f"  storage {result['storage_mb']['ours']:.0f} MB (ours) vs {result['storage_mb']['torchrl']:.0f} MB (torchrl);"
         f" relabelled fraction {relabelled:.3f}; torch threads {torch.get_num_threads()}"
     )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_result(result, results_path("her_sampling", args.quick, args.out), args.quick)
 
 
 if __name__ == "__main__":

@@ -7,24 +7,22 @@ tensordict as in a rollout. The headline ``steps_per_s_b*`` numbers are ``env.st
 
     python benchmarks/maze_throughput.py [--quick] [--maze A]
 
-Writes ``benchmarks/results/maze_throughput.json``.
+Writes ``benchmarks/results/maze_throughput.json`` (``--quick``: ``maze_throughput.quick.json``).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import time
 from pathlib import Path
 
 import torch
 
+from _common import machine_info, results_path, write_result
 from vds_torchrl.envs.maze import MazeEnv, maze_dynamics
 from vds_torchrl.keys import DEFAULT_KEYS
 
 TARGET_B1024 = 1e5
-RESULTS = Path(__file__).resolve().parent / "results" / "maze_throughput.json"
 
 
 def _time(fn, min_time: float, warmup: int = 20) -> float:
@@ -83,7 +81,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="short timings (a few seconds)")
     parser.add_argument("--maze", default="A", choices=["A", "B", "C"])
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=Path, default=None, help="default: results/maze_throughput[.quick].json")
     args = parser.parse_args()
     torch.set_num_threads(1)
     min_time = 0.3 if args.quick else 2.0
@@ -91,9 +89,8 @@ def main() -> None:
     result: dict[str, object] = {
         "maze": args.maze,
         "quick": args.quick,
-        "torch": torch.__version__,
         "threads": torch.get_num_threads(),
-        "machine": platform.processor() or platform.machine(),
+        **machine_info(),
     }
     detail = {}
     for b in (1, 64, 1024):
@@ -108,9 +105,7 @@ def main() -> None:
     result["ratio_vs_target"] = result["steps_per_s_b1024"] / TARGET_B1024
     result["detail"] = detail
     print(f"B=1024 vs target {TARGET_B1024:.0e}: x{result['ratio_vs_target']:.1f}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_result(result, results_path("maze_throughput", args.quick, args.out), args.quick)
 
 
 if __name__ == "__main__":

@@ -10,9 +10,14 @@ process, in interleaved rounds so that a load change on the machine hits all of 
   epoch's evaluation rollouts (reported apart).
 * ``roofline``: the unwrapped gymnasium-robotics env's ``step`` with random actions
   (``t_env``) and one DDPG update written directly in torch on the same networks
-  (3 x 256 actor and critic, batch 256, Adam, clipped TD target from target nets,
-  action L2, input normaliser; ``t_update``):
-  ``roofline = 100 / (100 * t_env + 40 * t_update)``.
+  (3 x 256 actor and critic, batch 256, clipped TD target from target nets, action L2,
+  input normaliser; ``t_update``): ``roofline = 100 / (100 * t_env + 40 * t_update)``.
+  Its optimizers are built with the production agent's own settings (one Adam each for
+  actor and critic, ``fused=True`` as in ``DDPGAgent``; copied from the trainer's optimizers,
+  recorded under ``roofline_optimizer``), so the roofline's update is the same work as ours.
+  The same roofline with torch's default (unfused) Adam is reported beside it
+  (``roofline_default_adam_env_steps_per_s``, ``ratio_vs_roofline_default_adam``): a roofline
+  with a slower optimizer than production's would overstate ``ratio_vs_roofline``.
 * ``sb3`` (when stable-baselines3 is importable): DDPG + HerReplayBuffer (future,
   n_sampled_goal=4), net_arch [256, 256, 256], batch 256, train_freq 100 steps with
   40 gradient steps, 1 env, for as many env steps as ours per round.
@@ -28,7 +33,8 @@ few cycles.
 
     python benchmarks/throughput.py [--quick] [--threads N] [--no-sb3] [--out PATH]
 
-Writes ``benchmarks/results/throughput.json``.
+Writes ``benchmarks/results/throughput.json`` (``--quick``: ``throughput.quick.json``), with
+the machine's torch version, CPU capability, core and thread counts.
 """
 
 from __future__ import annotations
@@ -36,9 +42,7 @@ from __future__ import annotations
 import argparse
 import copy
 import cProfile
-import json
 import os
-import platform
 import pstats
 import statistics
 import tempfile
@@ -50,6 +54,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from _common import machine_info, results_path, write_result
+
 ENV_ID = "FetchPush-v4"
 T = 50
 NUM_ENVS = 2
@@ -60,7 +66,6 @@ HIDDEN, LAYERS = 256, 3
 TARGET_VS_SB3 = 2.0
 TARGET_VS_ROOFLINE = 0.8
 PARTS = ("collect", "store", "sample", "update", "target_and_curriculum", "other")
-RESULTS = Path(__file__).resolve().parent / "results" / "throughput.json"
 
 
 # ---------------------------------------------------------------------------- helpers
@@ -191,17 +196,38 @@ def mlp(i: int, o: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-class PureDDPG:
-    """The Baselines-HER DDPG update in plain torch (no tensordict, no torchrl)."""
+def optimizer_settings(opt: torch.optim.Optimizer) -> tuple[type[torch.optim.Optimizer], dict[str, object]]:
+    """The class and constructor settings of a production optimizer (``fused``, ``lr``, betas, ...)."""
+    return type(opt), dict(opt.defaults)
 
-    def __init__(self, obs_dim: int, goal_dim: int, act_dim: int, max_u: float, gamma: float, device: str) -> None:
+
+class PureDDPG:
+    """The Baselines-HER DDPG update in plain torch (no tensordict, no torchrl).
+
+    ``actor_optim`` / ``critic_optim``: (optimizer class, constructor kwargs), e.g. the
+    production agent's from :func:`optimizer_settings`; default: torch's plain ``Adam(lr=1e-3)``.
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        goal_dim: int,
+        act_dim: int,
+        max_u: float,
+        gamma: float,
+        device: str,
+        actor_optim: tuple[type[torch.optim.Optimizer], dict[str, object]] | None = None,
+        critic_optim: tuple[type[torch.optim.Optimizer], dict[str, object]] | None = None,
+    ) -> None:
         d = obs_dim + goal_dim
         self.actor, self.critic = mlp(d, act_dim).to(device), mlp(d + act_dim, 1).to(device)
         self.actor_t, self.critic_t = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
         for p in (*self.actor_t.parameters(), *self.critic_t.parameters()):
             p.requires_grad_(False)
-        self.opt_a = torch.optim.Adam(self.actor.parameters(), lr=1e-3)
-        self.opt_c = torch.optim.Adam(self.critic.parameters(), lr=1e-3)
+        plain = (torch.optim.Adam, {"lr": 1e-3})
+        (cls_a, kw_a), (cls_c, kw_c) = actor_optim or plain, critic_optim or plain
+        self.opt_a = cls_a(self.actor.parameters(), **kw_a)
+        self.opt_c = cls_c(self.critic.parameters(), **kw_c)
         # detached views share storage, so they follow the in-place Adam steps
         self.critic_detached = {k: v.detach() for k, v in self.critic.named_parameters()}
         self.max_u, self.gamma, self.clip = max_u, gamma, (-1.0 / (1.0 - gamma), 0.0)
@@ -352,7 +378,7 @@ def main() -> None:
     parser.add_argument("--device", default="cpu", help="device of our trainer and the pure-torch update (default cpu)")
     parser.add_argument("--no-sb3", action="store_true", help="skip stable-baselines3 even if installed")
     parser.add_argument("--no-profile", action="store_true", help="skip the cProfile pass")
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=Path, default=None, help="default: results/throughput[.quick].json")
     args = parser.parse_args()
     os.environ.setdefault("RL_WARNINGS", "0")
     if args.threads:
@@ -377,7 +403,7 @@ def main() -> None:
     env = raw_env()
     env_state, rng = {"t": 0}, np.random.default_rng(0)
     time_raw_env(env, rng, 50, env_state)
-    pure = PureDDPG(
+    dims = (
         env.observation_space["observation"].shape[0],
         env.observation_space["desired_goal"].shape[0],
         env.action_space.shape[0],
@@ -385,7 +411,17 @@ def main() -> None:
         1.0 - 1.0 / T,
         args.device,
     )
-    time_pure_update(pure, 10)
+    # the roofline's update with production's optimizer settings (fused Adam), and with default Adam
+    prod_optim = {
+        "actor": optimizer_settings(trainer.agent.actor_optim),
+        "critic": optimizer_settings(trainer.agent.critic_optim),
+    }
+    pures = {
+        "": PureDDPG(*dims, actor_optim=prod_optim["actor"], critic_optim=prod_optim["critic"]),
+        "_default_adam": PureDDPG(*dims),
+    }
+    for pure in pures.values():
+        time_pure_update(pure, 10)
 
     sb3 = None if args.no_sb3 else make_sb3()
     if sb3 is not None:
@@ -396,15 +432,18 @@ def main() -> None:
         for k, v in trainer_round(trainer, timers, cycles).items():
             per_round[k].append(v)
         t_env = time_raw_env(env, rng, 200, env_state)
-        t_upd = time_pure_update(pure, UPDATES_PER_CYCLE)
+        order = list(pures) if r % 2 == 0 else list(pures)[::-1]  # alternate which optimizer goes first
+        t_upd = {opt: time_pure_update(pures[opt], UPDATES_PER_CYCLE) for opt in order}
         for prefix, i in (("", 0), ("cpu_", 1)):
             per_round[f"{prefix}t_env_ms"].append(1e3 * t_env[i])
-            per_round[f"{prefix}t_update_ms"].append(1e3 * t_upd[i])
-            per_round[f"{prefix}roofline_env_steps_per_s"].append(roofline(t_env[i], t_upd[i]))
+            for opt in pures:
+                per_round[f"{prefix}t_update{opt}_ms"].append(1e3 * t_upd[opt][i])
+                per_round[f"{prefix}roofline{opt}_env_steps_per_s"].append(roofline(t_env[i], t_upd[opt][i]))
         line = (
             f"round {r + 1}/{rounds} (wall | cpu): ours {per_round['env_steps_per_s'][-1]:6.1f} | "
             f"{per_round['cpu_env_steps_per_s'][-1]:6.1f}   roofline {per_round['roofline_env_steps_per_s'][-1]:6.1f} | "
-            f"{per_round['cpu_roofline_env_steps_per_s'][-1]:6.1f}"
+            f"{per_round['cpu_roofline_env_steps_per_s'][-1]:6.1f} (default Adam "
+            f"{per_round['roofline_default_adam_env_steps_per_s'][-1]:6.1f})"
         )
         if sb3 is not None:
             wall, cpu = sb3_round(sb3, cycles * STEPS_PER_CYCLE)
@@ -423,12 +462,19 @@ def main() -> None:
         p = prefix
         ours = med[f"{p}env_steps_per_s"]
         roof = roofline(med[f"{p}t_env_ms"] / 1e3, med[f"{p}t_update_ms"] / 1e3)
+        roof_default = roofline(med[f"{p}t_env_ms"] / 1e3, med[f"{p}t_update_default_adam_ms"] / 1e3)
         out: dict[str, object] = {
             "env_steps_per_s": ours,
+            # the roofline with production's optimizer settings (fused Adam)
             "roofline_env_steps_per_s": roof,
             # ratios: median over rounds of the ratio within each round (paired, so a load
             # change during one round moves both sides); rates: medians over rounds
             "ratio_vs_roofline": statistics.median(paired(f"{p}env_steps_per_s", f"{p}roofline_env_steps_per_s")),
+            # for comparison: the same roofline with torch's default (unfused) Adam
+            "roofline_default_adam_env_steps_per_s": roof_default,
+            "ratio_vs_roofline_default_adam": statistics.median(
+                paired(f"{p}env_steps_per_s", f"{p}roofline_default_adam_env_steps_per_s")
+            ),
         }
         if sb3 is not None:
             out["sb3_env_steps_per_s"] = med[f"{p}sb3_env_steps_per_s"]
@@ -443,6 +489,7 @@ def main() -> None:
             "roofline_env_steps_per_s": max(per_round[f"{p}roofline_env_steps_per_s"]),
         }
         best["ratio_vs_roofline"] = best["env_steps_per_s"] / best["roofline_env_steps_per_s"]
+        best["roofline_default_adam_env_steps_per_s"] = max(per_round[f"{p}roofline_default_adam_env_steps_per_s"])
         if sb3 is not None:
             best["sb3_env_steps_per_s"] = max(per_round[f"{p}sb3_env_steps_per_s"])
             best["ratio_vs_sb3"] = best["env_steps_per_s"] / best["sb3_env_steps_per_s"]
@@ -456,6 +503,7 @@ def main() -> None:
         b["ours_update_ms_each"] = med[f"{p}update_ms"] / UPDATES_PER_CYCLE
         b["ours_sample_ms_each"] = med[f"{p}sample_ms"] / UPDATES_PER_CYCLE
         b["pure_update_ms_each"] = med[f"{p}t_update_ms"]
+        b["pure_update_default_adam_ms_each"] = med[f"{p}t_update_default_adam_ms"]
         b["raw_env_step_ms"] = med[f"{p}t_env_ms"]
         b["roofline_cycle_ms"] = STEPS_PER_CYCLE * med[f"{p}t_env_ms"] + UPDATES_PER_CYCLE * med[f"{p}t_update_ms"]
         b["excess_over_roofline_ms"] = {
@@ -482,6 +530,9 @@ def main() -> None:
     result.setdefault("sb3_env_steps_per_s", None)  # the keys stay when SB3 is not installed
     result.setdefault("ratio_vs_sb3", None)
     result["measured"] = "Trainer.train(epochs=1), the production loop of vds-train (no callbacks)"
+    # the settings the roofline's optimizers were built with: production's (fused Adam)
+    result["roofline_optimizer"] = {name: {"class": cls.__name__, **kw} for name, (cls, kw) in prod_optim.items()}
+    result["roofline_default_adam_optimizer"] = {"class": "Adam", "lr": 1e-3}
     result["target_ratio_vs_roofline"] = TARGET_VS_ROOFLINE
     if sb3 is not None:
         import stable_baselines3
@@ -493,7 +544,6 @@ def main() -> None:
     result.update(
         {
             "epoch_env_steps_per_s_with_eval": epoch_rate,
-            "torch_threads": torch.get_num_threads(),
             "threads_flag": args.threads,
             "device": args.device,
             "rounds": rounds,
@@ -503,17 +553,16 @@ def main() -> None:
                 for k in (
                     "env_steps_per_s",
                     "roofline_env_steps_per_s",
+                    "roofline_default_adam_env_steps_per_s",
                     "sb3_env_steps_per_s",
                     "cpu_env_steps_per_s",
                     "cpu_roofline_env_steps_per_s",
+                    "cpu_roofline_default_adam_env_steps_per_s",
                     "cpu_sb3_env_steps_per_s",
                 )
                 if k in per_round
             },
-            "torch": torch.__version__,
-            "cpu_capability": torch.backends.cpu.get_cpu_capability(),
-            "cpu_count": os.cpu_count(),
-            "machine": platform.processor() or platform.machine(),
+            **machine_info(),
             "load_average_start": load_start,
             "load_average_end": load_average(),
         }
@@ -528,7 +577,11 @@ def main() -> None:
         print(f"ours      {s['env_steps_per_s']:8.1f} env-steps/s  (training cycles only)")
         print(
             f"roofline  {s['roofline_env_steps_per_s']:8.1f} env-steps/s  (t_env {b['raw_env_step_ms']:.2f} ms, "
-            f"t_update {b['pure_update_ms_each']:.2f} ms) -> ours/roofline {s['ratio_vs_roofline']:.2f} (target >= {TARGET_VS_ROOFLINE})"
+            f"t_update {b['pure_update_ms_each']:.2f} ms, fused Adam) -> ours/roofline {s['ratio_vs_roofline']:.2f} (target >= {TARGET_VS_ROOFLINE})"
+        )
+        print(
+            f"  default Adam {s['roofline_default_adam_env_steps_per_s']:8.1f} env-steps/s  "
+            f"(t_update {b['pure_update_default_adam_ms_each']:.2f} ms) -> ours/roofline {s['ratio_vs_roofline_default_adam']:.2f}"
         )
         if sb3 is not None:
             print(
@@ -563,9 +616,7 @@ def main() -> None:
         f"torch threads {torch.get_num_threads()}, load average {load_start} -> {result['load_average_end']}"
         + ("  (machine busy: trust the CPU-time figures, and --threads 1)" if busy else "")
     )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_result(result, results_path("throughput", args.quick, args.out), args.quick)
 
 
 if __name__ == "__main__":

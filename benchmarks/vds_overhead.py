@@ -10,6 +10,11 @@
    Python loop over the K critics and a hand-written stacked ``baddbmm`` forward.
    Calls of the three are interleaved one by one so that load changes on the machine hit
    all of them; the headline numbers are medians (minimums are reported too).
+   The reference does the same work as production's forward (the same weights, normaliser
+   statistics, inputs, ``no_grad``, threads and process; no optimizer takes part, so the
+   optimizer-settings question of ``throughput.py``'s roofline does not arise here) and
+   is the faster of two implementations. It leaves out the candidate draw, std, sampling
+   and write-back that ``proposal_ms`` counts, so ``proposal_vs_roofline`` errs against us.
 2. ``epoch_time_ratio_{paper,light}``: wall time of a FetchPush epoch (50 cycles of
    collect + store + 40 DDPG updates + curriculum training + target update, then 10 test
    rollouts per env) with ``curriculum=vds`` (paper preset: 100 ensemble updates of
@@ -26,15 +31,13 @@
 Runs on one torch thread by default (the paper trains on 1 CPU); ``--threads 0`` keeps
 torch's default.
 
-Writes ``benchmarks/results/vds_overhead.json``.
+Writes ``benchmarks/results/vds_overhead.json`` (``--quick``: ``vds_overhead.quick.json``).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import statistics
 import tempfile
 import time
@@ -46,11 +49,12 @@ from tensordict import TensorDict
 from torch import nn
 from torchrl.envs import TransformedEnv
 
+from _common import machine_info, results_path, write_result
+
 ENV_ID, ENV_NAME = "FetchPush-v4", "fetch_push"
 NUM_ENVS, N_CANDIDATES, MEMBERS = 2, 1000, 3
 N_CYCLES_EPOCH, N_TEST_ROLLOUTS = 50, 10
 TARGET_PROPOSAL_VS_ROOFLINE = 1.3
-RESULTS = Path(__file__).resolve().parent / "results" / "vds_overhead.json"
 
 
 def compose_cfg(curriculum: str, overrides: list[str]):
@@ -255,7 +259,7 @@ def main() -> None:
         help="torch threads (default 1: the paper's 1-CPU setting, immune to OpenMP oversubscription on a "
         "shared machine; 0 keeps torch's default)",
     )
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=Path, default=None, help="default: results/vds_overhead[.quick].json")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -292,19 +296,13 @@ def main() -> None:
         "num_envs": NUM_ENVS,
         "n_candidates": N_CANDIDATES,
         "ensemble_size": MEMBERS,
-        "torch": torch.__version__,
-        "torch_threads": torch.get_num_threads(),
-        "machine": platform.machine(),
-        "cpu_count": os.cpu_count(),
+        **machine_info(),
         "load_average_start": load_start,
         "load_average_end": os.getloadavg()[0],
         "wall_s": time.perf_counter() - t0,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(
-        f"wrote {args.out} in {result['wall_s']:.0f} s; load average {load_start:.1f} -> {result['load_average_end']:.1f}"
-    )
+    write_result(result, results_path("vds_overhead", args.quick, args.out), args.quick)
+    print(f"in {result['wall_s']:.0f} s; load average {load_start:.1f} -> {result['load_average_end']:.1f}")
 
 
 if __name__ == "__main__":

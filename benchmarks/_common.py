@@ -1,0 +1,56 @@
+"""Shared by the benchmark scripts: where a result goes, and what it was measured on.
+
+``--quick`` runs write ``benchmarks/results/<name>.quick.json`` (not committed), so that they
+never replace the committed full-run ``<name>.json``; a quick run also refuses to overwrite,
+through an explicit ``--out``, a file that holds a full run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+from pathlib import Path
+
+import torch
+
+RESULTS_DIR = Path(__file__).resolve().parent / "results"
+
+
+def results_path(name: str, quick: bool, out: str | os.PathLike | None = None) -> Path:
+    """``out`` when given, else ``results/<name>.quick.json`` for ``--quick`` and ``results/<name>.json``."""
+    if out is not None:
+        return Path(out)
+    return RESULTS_DIR / (f"{name}.quick.json" if quick else f"{name}.json")
+
+
+def machine_info() -> dict[str, object]:
+    """What a timing depends on: torch build, the CPU kernels it dispatches to, cores and threads."""
+    return {
+        "torch": torch.__version__,
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "cpu_count": os.cpu_count(),
+        "torch_threads": torch.get_num_threads(),
+        "machine": platform.machine(),
+        "python": platform.python_version(),
+    }
+
+
+def _holds_full_run(path: Path) -> bool:
+    try:
+        return json.loads(path.read_text()).get("quick") is False
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def write_result(result: dict, path: Path, quick: bool) -> Path:
+    """Write ``result`` as JSON to ``path``; a quick run never overwrites a full run's file."""
+    if quick and _holds_full_run(path):
+        raise SystemExit(
+            f"refusing to write --quick results over the full-run figures in {path}; "
+            "leave --out out (quick runs go to <name>.quick.json) or name another file"
+        )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {path}")
+    return path
