@@ -1,4 +1,8 @@
-"""HER "future" relabelling: fraction, future index, rewards, wrap-around, episode integrity, memory."""
+"""HER "future" relabelling: fraction, future index, rewards, wrap-around, episode integrity, memory.
+
+The statistical tests use a fixed seed; each states its false-alarm rate (for an arbitrary
+seed) and its power against the mutants of ``tests/mutants.py``, which shows them failing.
+"""
 
 from __future__ import annotations
 
@@ -47,9 +51,7 @@ def test_relabel_fraction_and_future_index(family):
     episode, frames = info["index"]
     t, t_next, t_future = frames.unbind(-1)
     assert torch.equal(t_next, t + 1)
-    assert (t_future > t).all() and (t_future <= T).all()
-    # t' is uniform over (t, T]: both ends are reached, including the final frame T
-    assert (t_future == t + 1).any() and (t_future == T).any()
+    assert (t_future > t).all() and (t_future <= T).all()  # the law of t' - t: test_future_offset_is_uniform
     # a relabelled goal is the achieved goal of the *same* episode at t'
     g = batch["desired_goal"][relabelled]
     assert torch.equal(g[:, 0], episode[relabelled][:, 0].float())
@@ -85,19 +87,136 @@ def test_correct_after_wraparound(family):
     assert (batch["desired_goal"][relabelled][:, 1] > batch["achieved_goal"][relabelled][:, 1]).all()
 
 
-def test_relabelled_reward_equals_env_compute_reward():
+def chi2_sf(statistic: float, df: int) -> float:
+    """Upper tail P(chi2_df >= statistic) (= scipy.stats.chi2.sf, which the venv lacks)."""
+    a, x = torch.tensor(df / 2, dtype=torch.float64), torch.tensor(statistic / 2, dtype=torch.float64)
+    return torch.special.gammaincc(a, x).item()
+
+
+def chi2_uniform(counts: torch.Tensor) -> tuple[float, int]:
+    """Pearson statistic and degrees of freedom of ``counts`` against the uniform law on its cells."""
+    counts = counts.double()
+    expected = counts.sum() / counts.numel()
+    return ((counts - expected) ** 2 / expected).sum().item(), counts.numel() - 1
+
+
+# Per chi-square test: reject when p < ALPHA. The six tests below together false-alarm with
+# probability <= 6e-5 for an arbitrary seed (union bound); the critical values are
+# chi2_{49} = 103.1, chi2_{24} = 65.6, chi2_{4} = 28.5, chi2_{1225} = 1447.7 (at 1 - 1e-5).
+ALPHA = 1e-5
+
+
+def test_future_offset_is_uniform(family):
+    """t ~ U{0..T-1}, episode ~ U(stored), and t' - t ~ U{1..T-t} for every t: Pearson chi-square.
+
+    t, t' and the episode are read from the sampled *data* (coded episodes, every goal relabelled:
+    observation[1] = t, desired_goal = ag_{t'} = (episode, t', 0)), not from the sampler's index.
+    Power against the mutant ``offset = rand**3 * (T - t)`` (t' piled up next to t + 1), with
+    n_t = N / T = 5000 draws per t: noncentrality lambda = n_t sum_d (p_mut(d) - 1/m)^2 m with
+    m = T - t and p_mut(d) = (d/m)^(1/3) - ((d-1)/m)^(1/3): lambda = 17865 at t = 0 (critical
+    value 103), 12804 at t = 25 (66), 4720 at t = 45 (28.5), 597054 pooled over all t (1448), so
+    each of the four tests rejects it with probability 1 - 1e-100 or more. The pooled test still
+    has power ~1 against the far milder ``rand**1.1`` (lambda = 2197, expected statistic 3422).
+    """
+    n_episodes, N = 40, 250_000
+    rb = EpisodeReplayBuffer(n_episodes * T, T, family, relabel_probability=1.0)
+    rb.extend(coded_episodes(n_episodes, 0))
+    torch.manual_seed(20240611)
+    batch = rb.sample(N)
+    assert batch[RELABELLED_KEY].all()
+    episode = batch["achieved_goal"][:, 0].long()
+    t = batch["observation"][:, 1].long()
+    t_future = batch["desired_goal"][:, 1].long()
+    assert torch.equal(batch["desired_goal"][:, 0].long(), episode)  # t' is a frame of the same episode
+    d = t_future - t
+    assert (d >= 1).all() and (t_future <= T).all()
+
+    stat, df = chi2_uniform(torch.bincount(t, minlength=T))
+    assert df == T - 1 and chi2_sf(stat, df) > ALPHA, f"t is not uniform on 0..T-1: chi2 = {stat:.1f}, df = {df}"
+    stat, df = chi2_uniform(torch.bincount(episode, minlength=n_episodes))
+    assert chi2_sf(stat, df) > ALPHA, f"episodes are not drawn uniformly: chi2 = {stat:.1f}, df = {df}"
+
+    # counts[t, d - 1]: under the law, row t is uniform on its first T - t cells (d = 1..T - t)
+    counts = torch.zeros(T, T, dtype=torch.long)
+    counts.index_put_((t, d - 1), torch.ones_like(t), accumulate=True)
+    pooled, pooled_df = 0.0, 0
+    for t0 in range(T):
+        stat, df = chi2_uniform(counts[t0, : T - t0])
+        pooled, pooled_df = pooled + stat, pooled_df + df
+        if t0 in (0, 25, 45):  # t' - t for a fixed t
+            p = chi2_sf(stat, df)
+            assert p > ALPHA, f"t' - t given t = {t0} is not uniform on 1..{T - t0}: chi2 = {stat:.1f}, df = {df}"
+    assert pooled_df == (T - 1) * T // 2
+    p = chi2_sf(pooled, pooled_df)
+    assert p > ALPHA, f"t' - t given t is not uniform on 1..T-t (all t): chi2 = {pooled:.1f}, df = {pooled_df}"
+
+
+def test_relabelled_reward_is_rebuilt_from_the_sampled_index(family):
+    """Reward = -(|ag_{t+1} - g| > 0.05) for the goal g the sample carries, rebuilt from (episode, t, t').
+
+    The coded achieved goals move by 1 every frame (threshold 0.05), and the stored goal is
+    ag_30 of its episode, so a transition earns 0 exactly when g = ag_{t+1}: after relabelling
+    when t' = t + 1 (share 0.8 * H_50 / 50 = 7.2%), otherwise when t + 1 = 30. A reward from
+    ag_t instead of ag_{t+1} gets every one of those (~1500 of 20000) wrong.
+    """
+    episodes = coded_episodes(40, 0)
+    episodes["desired_goal"] = episodes["achieved_goal"][:, 30:31].expand(-1, T + 1, -1).clone()
+    rb = EpisodeReplayBuffer(40 * T, T, family, relabel_probability=0.8)
+    rb.extend(episodes)
+    torch.manual_seed(7)
+    batch, info = rb.sample(20_000, return_info=True)
+    episode, frames = info["index"]
+    e, (t, t_next, t_future) = episode[:, 0], frames.unbind(-1)
+    assert torch.equal(episode, e.unsqueeze(-1).expand(-1, 3)) and torch.equal(t_next, t + 1)
+    ag, stored_goal = episodes["achieved_goal"], episodes["desired_goal"]
+    relabelled = batch[RELABELLED_KEY]
+    goal = torch.where(relabelled.unsqueeze(-1), ag[e, t_future], stored_goal[e, t])
+    assert torch.equal(batch["desired_goal"], goal) and torch.equal(batch["next", "desired_goal"], goal)
+    assert torch.equal(batch["achieved_goal"], ag[e, t])
+    assert torch.equal(batch["next", "achieved_goal"], ag[e, t + 1])
+
+    def sparse_reward(achieved):  # the Fetch/maze reward, written out
+        return -(torch.linalg.vector_norm(achieved.double() - goal.double(), dim=-1) > 0.05).float()
+
+    expected = sparse_reward(ag[e, t + 1])
+    wrong = batch["next", "reward"].squeeze(-1) != expected
+    assert not wrong.any(), f"{wrong.sum()} of {len(wrong)} rewards differ from -(|ag_(t+1) - g| > 0.05)"
+    # the data tell ag_{t+1} from ag_t: both branches earn 0 sometimes, and ag_t would be wrong often
+    assert (expected[relabelled] == 0).sum() > 1000 and (expected[~relabelled] == 0).sum() > 50
+    assert (sparse_reward(ag[e, t]) != expected).sum() > 1000
+
+
+@pytest.mark.parametrize("env_id", ["FetchReach-v4", "FetchPush-v4"])
+def test_relabelled_reward_equals_env_compute_reward(env_id):
+    """Rewards against the simulator's own ``compute_reward`` of (ag_{t+1}, g) rebuilt from the index.
+
+    FetchReach's achieved goal (the gripper) moves every step under random actions, so there a
+    reward from ag_t would disagree on some samples (asserted below); FetchPush's object rarely
+    moves, which checks the reached-goal branch on a second goal space.
+    """
     gym.register_envs(gymnasium_robotics)
-    env = make_env("FetchPush-v4", num_envs=2, seed=1)
+    env = make_env(env_id, num_envs=2, seed=1)
     torch.manual_seed(0)
     rollout = env.rollout(T, break_when_any_done=False)
+    episodes = rollout_to_episodes(rollout)
     rb = EpisodeReplayBuffer(100 * T, T, env.family, relabel_probability=0.8)
-    rb.extend(rollout_to_episodes(rollout))
-    batch = rb.sample(4000)
-    # FetchPush's object rarely moves under random actions: many relabelled goals are reached
-    ag, g = batch["next", "achieved_goal"].double().numpy(), batch["desired_goal"].double().numpy()
-    expected = env.simulators[0].compute_reward(ag, g, None)
-    np.testing.assert_array_equal(batch["next", "reward"].squeeze(-1).numpy(), expected.astype(np.float32))
+    rb.extend(episodes)
+    batch, info = rb.sample(4000, return_info=True)
+    episode, frames = info["index"]
+    e, t, t_future = episode[:, 0], frames[:, 0], frames[:, 2]
+    ag = episodes["achieved_goal"]
+    relabelled = batch[RELABELLED_KEY].unsqueeze(-1)
+    goal = torch.where(relabelled, ag[e, t_future], episodes["desired_goal"][e, t])
+    assert torch.equal(batch["desired_goal"], goal)
+    compute_reward = env.simulators[0].compute_reward
+    expected = compute_reward(ag[e, t + 1].double().numpy(), goal.double().numpy(), None).astype(np.float32)
+    wrong = batch["next", "reward"].squeeze(-1).numpy() != expected
+    assert not wrong.any(), f"{wrong.sum()} of {len(wrong)} rewards differ from compute_reward(ag_(t+1), g)"
     assert (expected == 0).any() and (expected == -1).any()
+    if env_id == "FetchReach-v4":
+        assert (ag[:, 1:] != ag[:, :-1]).any(-1).all()  # the gripper moves every step
+        from_ag_t = compute_reward(ag[e, t].double().numpy(), goal.double().numpy(), None)
+        assert (from_ag_t != expected).sum() > 100  # 367 of 4000 with this seed
     env.close()
 
 
