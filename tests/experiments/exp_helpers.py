@@ -1,4 +1,4 @@
-"""Helpers of the sweep/launcher/wandb/plot tests: console scripts, subprocess env, VDS presence.
+"""Helpers of the sweep/launcher/wandb/plot tests: console scripts, subprocess env, Hydra composition.
 
 A plain module (imported as ``exp_helpers``; pytest puts this folder on ``sys.path``), not a
 conftest, so that its names can be imported without clashing with ``tests/conftest.py``.
@@ -11,7 +11,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import vds_torchrl
 from vds_torchrl.cli import config_dir
 
 BIN = Path(sys.executable).parent
@@ -20,25 +19,19 @@ BIN = Path(sys.executable).parent
 FAST = ["debug=smoke", "algo.hidden=32", "env.max_episode_steps=10", "trainer.checkpoint_every=0"]
 
 
-def vds_available() -> bool:
-    """curriculum=vds is usable: its config group option and its module both exist."""
-    # file checks, not an import: importing the curriculum package would pull torch into every caller
-    module = Path(vds_torchrl.__file__).parent / "curriculum" / "vds.py"
-    return (Path(config_dir()) / "curriculum" / "vds.yaml").is_file() and module.is_file()
-
-
-def command(script: str, module: str) -> list[str]:
-    """The installed console script, else ``python -m module`` (e.g. before pyproject declares it)."""
-    path = BIN / script
-    return [str(path)] if path.is_file() else [sys.executable, "-m", module]
+def script(name: str) -> list[str]:
+    """An installed console script of the package (``pyproject.toml [project.scripts]``), next to the interpreter."""
+    path = BIN / name
+    assert path.is_file(), f"{path} missing: the package is not installed (pip install -e '.[cpu,dev]')"
+    return [str(path)]
 
 
 def vds_train() -> list[str]:
-    return command("vds-train", "vds_torchrl.cli")
+    return script("vds-train")
 
 
 def vds_plot() -> list[str]:
-    return command("vds-plot", "vds_torchrl.viz.plot_results")
+    return script("vds-plot")
 
 
 def offline_env(tmp_path: Path, **extra: str) -> dict[str, str]:

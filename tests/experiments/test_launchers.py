@@ -2,22 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
 import os
 
-import pytest
 import yaml
 from exp_helpers import compose_hydra, offline_env, run, vds_train
 from omegaconf import OmegaConf
-
-needs_joblib = pytest.mark.skipif(
-    importlib.util.find_spec("hydra_plugins.hydra_joblib_launcher") is None,
-    reason="hydra-joblib-launcher not installed",
-)
-needs_submitit = pytest.mark.skipif(
-    importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is None,
-    reason="hydra-submitit-launcher not installed",
-)
 
 SLURM_FIELDS = (
     "partition",
@@ -43,21 +32,18 @@ def test_default_launcher_is_basic():
     assert compose_hydra([]).hydra.launcher._target_.endswith("BasicLauncher")
 
 
-@needs_joblib
 def test_cli_joblib_cfg_hydra(tmp_path):
     launcher = cfg_hydra(tmp_path, "joblib")["launcher"]
     assert launcher["_target_"].endswith("JoblibLauncher")
     assert "n_jobs" in launcher
 
 
-@needs_submitit
 def test_cli_submitit_slurm_cfg_hydra(tmp_path):
     launcher = cfg_hydra(tmp_path, "submitit_slurm")["launcher"]
     assert launcher["_target_"].endswith("SlurmLauncher")
     assert set(SLURM_FIELDS) <= set(launcher)
 
 
-@needs_joblib
 def test_parallel_preset_pins_threads():
     cfg = compose_hydra(["hydra/launcher=parallel", "hydra.launcher.n_jobs=3", "hydra.job.env_set.OMP_NUM_THREADS='2'"])
     assert cfg.hydra.launcher._target_.endswith("JoblibLauncher")
@@ -66,7 +52,6 @@ def test_parallel_preset_pins_threads():
     assert cfg.trainer.num_threads is None  # the job config is untouched by the launcher preset
 
 
-@needs_submitit
 def test_slurm_preset_makes_the_sbatch_script(tmp_path, monkeypatch):
     """The preset's fields reach sbatch: build the submission script as the plugin does (no cluster needed)."""
     import submitit

@@ -6,7 +6,7 @@ import itertools
 from pathlib import Path
 
 import pytest
-from exp_helpers import compose_hydra, vds_available
+from exp_helpers import compose_hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 
@@ -53,8 +53,8 @@ def test_jobs_compose_with_the_papers_settings(experiment):
     envs = EXPERIMENTS[experiment]
     for env in envs:  # every swept env is an option of the env group
         assert (Path(config_dir()) / "env" / f"{env}.yaml").is_file(), env
-    # composing is ~1 s each: check the first env with VDS (when present) and the last with the HER baseline
-    combos = [(envs[0], "vds" if vds_available() else "uniform"), (envs[-1], "uniform")]
+    # composing is ~1 s each: check the first env with VDS and the last with the HER baseline
+    combos = [(envs[0], "vds"), (envs[-1], "uniform")]
     for env, curriculum in combos:
         cfg = compose_hydra([f"experiment={experiment}", f"env={env}", f"curriculum={curriculum}", "seed=3"])
         assert cfg.env.name == env and cfg.curriculum.name == curriculum and cfg.seed == 3

@@ -9,9 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("matplotlib")
-
-from vds_torchrl.viz import plot_results as pr  # noqa: E402
+from vds_torchrl.viz import plot_results as pr
 
 STEPS = [100, 200, 300, 400]
 # VDS+HER on maze_a, 3 seeds; mean = [0.25, 0.5, 5/6, 11/12]: reaches 0.5 at 200 and 0.9 at 400

@@ -11,28 +11,24 @@ from pathlib import Path
 
 import pytest
 import yaml
-from exp_helpers import FAST, offline_env, run, vds_available, vds_plot, vds_train
+from exp_helpers import FAST, offline_env, run, vds_plot, vds_train
 
 N_EPOCHS = 3
 SEEDS = (0, 1)
 
 
-def sweep_axes() -> tuple[list[str], list[tuple[str, str]]]:
-    """2 seeds x 2 curricula when VDS exists, else 2 seeds x 2 mazes (the sweep folder is keyed by env/curriculum)."""
-    if vds_available():
-        return ["env=maze_a", "curriculum=uniform,vds"], [("maze_a", "uniform"), ("maze_a", "vds")]
-    return ["env=maze_a,maze_b", "curriculum=uniform"], [("maze_a", "uniform"), ("maze_b", "uniform")]
+# 2 seeds x 2 curricula on one maze (the sweep folder is keyed by env/curriculum)
+AXES = ["env=maze_a", "curriculum=uniform,vds"]
+GROUPS = [("maze_a", "uniform"), ("maze_a", "vds")]
 
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
-    pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
     root = tmp_path_factory.mktemp("sweep")
-    axes, groups = sweep_axes()
     cmd = [
         *vds_train(),
         "-m",
-        *axes,
+        *AXES,
         f"seed={','.join(map(str, SEEDS))}",
         *FAST,
         "logger=none",
@@ -44,7 +40,7 @@ def sweep(tmp_path_factory):
     ]
     out = run(cmd, offline_env(root.parent / f"{root.name}_env"), timeout=400, cwd=root.parent)
     assert out.returncode == 0, (out.stdout[-3000:], out.stderr[-3000:])
-    return root, groups, out
+    return root, GROUPS, out
 
 
 def read_jsonl(path: Path) -> list[dict]:
@@ -120,7 +116,6 @@ def test_vds_plot_on_the_sweep(sweep, tmp_path):
 
 def test_joblib_jobs_can_run_worker_process_envs(tmp_path):
     # inside a loky job the default multiprocessing context is loky's: the env workers must not use it
-    pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
     root = tmp_path / "sweep"
     cmd = [*vds_train(), "-m", "env=fetch_reach", "env.workers=true", "seed=0,1", *FAST, "logger=none"]
     cmd += ["hydra/launcher=parallel", "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={root}"]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 
 import pytest
@@ -16,8 +17,6 @@ from omegaconf import OmegaConf
 
 from vds_torchrl.config import LoggerConfig
 from vds_torchrl.trainers.metrics import make_metrics_sink, wandb_conventions, wandb_kwargs
-
-pytest.importorskip("wandb")
 
 
 def run_cfg(backends, **logger):
@@ -63,7 +62,11 @@ def test_failing_wandb_never_kills_the_run(tmp_path):
     run_dir, out = one_run(tmp_path, "logger.mode=online")
     assert out.returncode == 0, out.stderr[-3000:]
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
-    assert len(rows) == 1 and 0.0 <= rows[0]["eval/success_rate"] <= 1.0
+    (row,) = rows
+    # FAST: 2 cycles x 2 envs x T = 10 steps, each counted once; the epoch's losses are numbers
+    assert (row["epoch"], row["env_steps"]) == (1, 2 * 2 * 10)
+    assert all(math.isfinite(row[k]) for k in ("train/loss_critic", "train/loss_actor", "train/q_mean"))
+    assert 2 * row["eval/success_rate"] == round(2 * row["eval/success_rate"])  # 1 rollout x 2 envs
     text = out.stdout + out.stderr
     assert "could not go online" in text and "wandb sync " in text
     assert list((run_dir / "wandb").glob("offline-run-*"))  # the fallback run that `wandb sync` uploads

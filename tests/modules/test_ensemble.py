@@ -138,8 +138,11 @@ def test_targets_are_separate_copies_with_polyak_update() -> None:
     e = make_ensemble()
     updater = target_updater(e, 0.95)
     torch.testing.assert_close(e.target_params.data, e.params.data)
-    for t, p in zip(e.target_params.values(True, True), e.params.values(True, True)):
-        assert t.data_ptr() != p.data_ptr() and not t.requires_grad
+    names = sorted(e.params.keys(True, True))
+    assert names and sorted(e.target_params.keys(True, True)) == names  # one target per parameter
+    for name in names:
+        t, p = e.target_params.get(name), e.params.get(name)
+        assert t.data_ptr() != p.data_ptr() and not t.requires_grad, name
     old_target = e.target_params.data.clone()
     with torch.no_grad():
         for p in e.params.values(True, True):

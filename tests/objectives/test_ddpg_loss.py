@@ -5,10 +5,11 @@ from __future__ import annotations
 import pytest
 import torch
 from tensordict import TensorDict
-from torchrl.objectives import DDPGLoss, SoftUpdate
+from torchrl.objectives import DDPGLoss
 
 from vds_torchrl.modules.networks import make_actor, make_critic
 from vds_torchrl.objectives.ddpg import HERDDPGLoss
+from vds_torchrl.trainers import Trainer
 
 OBS, GOAL, ACT, MAX_U, GAMMA = 6, 3, 4, 2.0, 0.98
 
@@ -79,14 +80,41 @@ def test_target_uses_target_networks_and_gamma():
     torch.testing.assert_close(after - before, torch.full_like(before, GAMMA * 0.1), rtol=1e-4, atol=1e-5)
 
 
-def test_polyak_update():
-    loss = make_loss()
-    updater = SoftUpdate(loss, eps=0.95)
-    online = loss.value_network_params.clone()
-    for p in loss.value_network_params.values(True, True):
-        p.data += 1.0
-    target_before = loss.target_value_network_params.clone()
-    updater.step()
-    for key, t_after in loss.target_value_network_params.items(True, True):
-        expected = 0.95 * target_before[key] + 0.05 * (online[key] + 1.0)
-        torch.testing.assert_close(t_after, expected)
+def perturb(params, generator: torch.Generator) -> None:
+    for p in params.values(True, True):
+        p.data += torch.randn(p.shape, generator=generator)
+
+
+def assert_polyak(loss, targets_before: dict, polyak: float) -> None:
+    """Each target copy moved to ``polyak * target + (1 - polyak) * online``, key for key."""
+    for name in ("actor_network", "value_network"):
+        online, target = getattr(loss, f"{name}_params"), getattr(loss, f"target_{name}_params")
+        before = targets_before[name]
+        names = sorted(online.keys(True, True))
+        assert names and sorted(target.keys(True, True)) == names == sorted(before.keys(True, True)), name
+        for key in names:
+            expected = polyak * before[key] + (1.0 - polyak) * online[key]
+            torch.testing.assert_close(target[key], expected, msg=lambda m, n=name, k=key: f"{n} {k}: {m}")
+            assert not torch.equal(target[key], before[key])  # the step did move it
+
+
+@pytest.mark.parametrize("via", ["target_updater", "cycle"])
+def test_polyak_update(compose, tiny, tmp_path, via):
+    """The trainer's own target updater averages actor AND critic targets with ``algo.polyak``;
+    the loop steps it once per cycle, after the cycle's updates."""
+    polyak = 0.8  # not the default, so the value must come from the config
+    trainer = Trainer(compose([*tiny, "env=maze_a", f"algo.polyak={polyak}"]), tmp_path, callbacks=[])
+    loss, gen = trainer.agent.loss, torch.Generator().manual_seed(0)
+    # online and target apart (they start equal), so an update in either direction shows
+    for name in ("actor_network", "value_network"):
+        perturb(getattr(loss, f"{name}_params"), gen)
+        perturb(getattr(loss, f"target_{name}_params"), gen)
+    targets_before = {
+        name: getattr(loss, f"target_{name}_params").clone() for name in ("actor_network", "value_network")
+    }
+    if via == "target_updater":
+        trainer.agent.target_updater.step()
+    else:
+        trainer.run_cycle()  # collect, store, n_batches updates, curriculum, one target update
+        assert trainer.progress.cycle == 1
+    assert_polyak(loss, targets_before, polyak)

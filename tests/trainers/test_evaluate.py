@@ -26,7 +26,9 @@ def test_checkpoint_scores_what_the_live_policy_scores(compose, tiny, tmp_path):
 
 
 def test_cli_reports_bad_checkpoints_and_keeps_going(compose, tiny, tmp_path, capsys):
-    Trainer(compose([*tiny, "seed=1"]), tmp_path / "run").train()
+    trainer = Trainer(compose([*tiny, "seed=1"]), tmp_path / "run")
+    trainer.train()
+    trainer.close()
     broken = tmp_path / "broken.pt"
     broken.write_bytes((tmp_path / "run" / "checkpoint.pt").read_bytes()[:1000])
     out = tmp_path / "eval.json"
@@ -36,7 +38,11 @@ def test_cli_reports_bad_checkpoints_and_keeps_going(compose, tiny, tmp_path, ca
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 1 and len(err) == 1 and "broken.pt" in err[0] and "Traceback" not in err[0]
     rows = json.loads(out.read_text())
-    assert len(rows) == 1 and rows[0]["episodes"] == 4 and 0.0 <= rows[0]["eval/success_rate"] <= 1.0
+    (row,) = rows
+    assert row["episodes"] == 4 and (row["epoch"], row["env_steps"]) == (1, trainer.env_steps)
+    assert trainer.env_steps == trainer.n_cycles * trainer.cfg.env.num_envs * trainer.T  # every step counted once
+    # a score over 4 episodes (an untrained policy scores 0 on any goals, so its value says no more)
+    assert 4 * row["eval/success_rate"] == round(4 * row["eval/success_rate"])
 
 
 def test_config_of_an_older_checkpoint_gets_todays_defaults(compose, tiny, tmp_path):

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 import pytest
+import torch
 
 from vds_torchrl.algorithms import ALGORITHMS
 from vds_torchrl.curriculum import CURRICULA
@@ -29,11 +30,62 @@ def test_smoke_run(compose, tiny, tmp_path, env, curriculum, algo):
     cfg = compose([*tiny, f"env={env}", f"curriculum={curriculum}", f"algo={ALGO_PRESET[algo]}", *SHRINK])
     assert (cfg.env.id, cfg.curriculum.method, cfg.algo.name) == (ENVS[env].id, curriculum, algo)
     trainer = Trainer(cfg, tmp_path, callbacks=[])
+    k, T, n_episodes = trainer.keys, 5, cfg.trainer.n_cycles * cfg.env.num_envs
+    rollouts = []  # each cycle's [num_envs, T] training rollout, as the loop got it
+    collect = trainer.collect
+
+    def recording_collect():
+        rollout = collect()
+        rollouts.append(rollout.clone())
+        return rollout
+
+    trainer.collect = recording_collect
     try:
         history = trainer.train()
     finally:
         trainer.close()
     (metrics,) = history
-    assert metrics["env_steps"] == cfg.trainer.n_cycles * cfg.env.num_envs * 5
-    assert all(math.isfinite(metrics[k]) for k in ("train/loss_critic", "train/loss_actor", "train/q_mean"))
-    assert trainer.replay.n_transitions == cfg.trainer.n_cycles * cfg.env.num_envs * 5
+    assert trainer.T == T and metrics["env_steps"] == trainer.env_steps == n_episodes * T
+    assert all(math.isfinite(metrics[key]) for key in ("train/loss_critic", "train/loss_actor", "train/q_mean"))
+    assert len(rollouts) == cfg.trainer.n_cycles and all(r.batch_size == (cfg.env.num_envs, T) for r in rollouts)
+    assert len(trainer.replay) == n_episodes and trainer.replay.n_transitions == n_episodes * T
+
+    # the env's own reward is the family's reward of (ag_{t+1}, g), the function HER relabels with
+    family = trainer.base_env.family
+    steps = torch.cat(rollouts)  # [n_episodes, T]: the replay rows, in the order they were written
+    env_reward = steps.get(("next", k.reward)).squeeze(-1)
+    torch.testing.assert_close(
+        env_reward,
+        family.reward(steps.get(("next", k.achieved_goal)), steps.get(k.desired_goal)),
+        rtol=0,
+        atol=0,
+        check_dtype=False,
+    )
+    # the replay holds exactly those episodes: frame t + 1 of a row is the step's ag_{t+1}
+    stored = trainer.replay._storage._storage[:n_episodes]
+    achieved = torch.cat([steps.get(k.achieved_goal), steps.get(("next", k.achieved_goal))[:, -1:]], dim=1)
+    assert torch.equal(stored.get(k.achieved_goal), achieved)
+    assert torch.equal(stored.get(k.desired_goal)[:, :T], steps.get(k.desired_goal))
+    # replay transitions (t, t + 1, t') without relabelling carry the env's reward of that very step ...
+    episode, frame = trainer.replay._sampler.draw(torch.arange(n_episodes), 64)
+    frames = trainer.replay._storage.get((episode, frame))
+    her = trainer.replay.relabel.relabel(frames, 0.0)
+    torch.testing.assert_close(
+        her.get(("next", k.reward)).squeeze(-1),
+        env_reward[episode[:, 0], frame[:, 0]],
+        rtol=0,
+        atol=0,
+        check_dtype=False,
+    )
+    # ... and relabelled, the future ag_{t'} as goal and the family's reward of the stored ag_{t+1} for it
+    her = trainer.replay.relabel.relabel(frames, 1.0)
+    next_achieved = achieved[episode[:, 1], frame[:, 1]]
+    assert torch.equal(her.get(k.desired_goal), achieved[episode[:, 2], frame[:, 2]])
+    assert torch.equal(her.get(("next", k.achieved_goal)), next_achieved)
+    torch.testing.assert_close(
+        her.get(("next", k.reward)).squeeze(-1),
+        family.reward(next_achieved, her.get(k.desired_goal)),
+        rtol=0,
+        atol=0,
+        check_dtype=False,
+    )

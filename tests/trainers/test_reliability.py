@@ -6,6 +6,7 @@ import errno
 import json
 import os
 import re
+import select
 import signal
 import subprocess
 import sys
@@ -61,17 +62,22 @@ def read_metrics(run_dir) -> list[dict]:
     return [{k: v for k, v in r.items() if not k.startswith("time/")} for r in rows]
 
 
+def assert_same_tensors(a: dict, b: dict) -> None:
+    """Two state dicts hold the same keys, in the same order, with equal tensors under each."""
+    assert a and list(a) == list(b), sorted(set(a) ^ set(b))
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+
+
 def test_checkpoint_round_trip_equals(compose, tiny, tmp_path):
     trainer = Trainer(compose([*tiny, "env=fetch_reach"]), tmp_path / "a")
     trainer.train()
     state = load_checkpoint(tmp_path / "a" / "checkpoint.pt")
     other = Trainer(compose([*tiny, "env=fetch_reach", "seed=9"]), tmp_path / "b")
     other.load_state_dict(state)
-    for (k1, v1), (k2, v2) in zip(trainer.agent.loss.state_dict().items(), other.agent.loss.state_dict().items()):
-        assert k1 == k2 and torch.equal(v1, v2)
+    assert_same_tensors(trainer.agent.loss.state_dict(), other.agent.loss.state_dict())
     assert any("target" in k for k in trainer.agent.loss.state_dict())
-    for k, v in trainer.agent.normalizer.state_dict().items():
-        assert torch.equal(v, other.agent.normalizer.state_dict()[k])
+    assert_same_tensors(trainer.agent.normalizer.state_dict(), other.agent.normalizer.state_dict())
     assert len(other.replay) == len(trainer.replay) == 4
     assert (other.replay._storage._storage[:4] == trainer.replay._storage._storage[:4]).all()
     assert (
@@ -84,19 +90,62 @@ def test_checkpoint_round_trip_equals(compose, tiny, tmp_path):
     assert torch.equal(trainer.base_env.sample_goal_candidates(3), other.base_env.sample_goal_candidates(3))
 
 
+def _trainer_setting(name: str) -> int:
+    return int(next(a for a in LONG_TINY if a.startswith(f"trainer.{name}=")).split("=", 1)[1])
+
+
+N_CYCLES, N_EPOCHS = _trainer_setting("n_cycles"), _trainer_setting("n_epochs")
+
+
+def kill9_in_epoch_2(cmd, env, kill_at: int = N_CYCLES + 2, timeout: float = 300) -> int:
+    """Start ``cmd`` and SIGKILL it once its progress bar shows ``kill_at`` cycles done (2 into epoch 2).
+
+    The bar (``trainer.progress_bar=true``, redrawn after every cycle) is read from stderr; the
+    kill comes from observed progress rather than a sleep. Returns the last cycle count seen.
+    """
+    env = dict(env, TQDM_MININTERVAL="0", TQDM_MINITERS="1")  # one redraw per cycle
+    proc = subprocess.Popen(
+        [*cmd, "trainer.progress_bar=true"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    seen, killed, text, deadline = 0, False, "", time.time() + timeout
+    try:
+        while not killed and time.time() < deadline:
+            if not select.select([proc.stderr], [], [], 1.0)[0]:
+                continue
+            chunk = os.read(proc.stderr.fileno(), 65536)
+            if not chunk:
+                break  # the run ended before we saw epoch 2 under way
+            text = (text + chunk.decode(errors="replace"))[-4000:]
+            counts = re.findall(rf"\|\s*(\d+)/{N_EPOCHS * N_CYCLES} \[", text)
+            seen = int(counts[-1]) if counts else seen
+            if seen >= kill_at:  # by default: epoch 1 is checkpointed and epoch 2 is 2 cycles in
+                proc.send_signal(signal.SIGKILL)
+                killed = True
+    finally:
+        if proc.poll() is None and not killed:
+            proc.kill()
+        proc.wait()
+        proc.stderr.close()
+    assert killed, f"never saw epoch 2 under way (last cycle count {seen}): {text[-600:]}"
+    assert proc.returncode == -signal.SIGKILL, (proc.returncode, text[-600:])  # it had not ended by itself
+    return seen
+
+
 def test_kill9_mid_epoch_then_resume_gives_same_metrics(tmp_path):
     env = dict(os.environ, RL_WARNINGS="0")
-    ref_dir, run_dir = tmp_path / "ref", tmp_path / "run"
+    ref_dir = tmp_path / "ref"
     subprocess.run(cli(*LONG_TINY, f"hydra.run.dir={ref_dir}"), check=True, env=env, capture_output=True, timeout=600)
-    proc = subprocess.Popen(
-        cli(*LONG_TINY, f"hydra.run.dir={run_dir}"), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
-    wait_for_first_epoch(run_dir)
-    time.sleep(0.4)  # well inside epoch 2
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert read_metrics(run_dir)[0]["epoch"] == 1
-    assert "resumed at epoch" in resume(run_dir, tmp_path / "resume_log", env).stdout
+    for attempt in range(3):  # a loaded machine may run past the end of epoch 2 before the kill lands
+        run_dir = tmp_path / f"run{attempt}"
+        seen = kill9_in_epoch_2(cli(*LONG_TINY, f"hydra.run.dir={run_dir}"), env)
+        if (run_dir / "metrics.jsonl").is_file() and len(read_metrics(run_dir)) == 1:
+            break
+    # the kill landed inside epoch 2: cycles of it had run, its metrics and checkpoint never came
+    assert N_CYCLES < seen < 2 * N_CYCLES
+    assert [m["epoch"] for m in read_metrics(run_dir)] == [1]
+    state = load_checkpoint(run_dir / "checkpoint.pt")
+    assert (state["epoch"], state["progress"]["cycle"]) == (1, 0)  # the epoch-1 checkpoint survived, no later one
+    assert "resumed at epoch 1" in resume(run_dir, tmp_path / "resume_log", env).stdout
     assert read_metrics(run_dir) == read_metrics(ref_dir)
 
 

@@ -1,55 +1,94 @@
-"""Long learning checks (``nox -s slow``): the Baselines HER curve on FetchPush."""
+"""Long learning checks (``nox -s slow``): each asserts the learning it is named for.
+
+Margins come from the committed runs (``docs/results``) and are stated in each docstring. Noisy
+evaluations are compared by their means (or by a 500-goal ``vds-eval`` of the final policy), never
+by a maximum. Where a target is not met by the committed runs, the docstring says so and the test
+fails honestly.
+"""
 
 from __future__ import annotations
+
+import json
+from pathlib import Path
 
 import pytest
 
 from vds_torchrl.trainers import Trainer
+from vds_torchrl.trainers.evaluate import evaluate_checkpoint
 from vds_torchrl.viz.callbacks import run_callbacks
+
+RESULTS = Path(__file__).parents[2] / "docs" / "results"
+#: 500-goal evaluations (eval seed 0) of the committed FetchPush runs at 250k env steps
+FETCH_PUSH_250K = json.loads((RESULTS / "fetch_push" / "final_eval.json").read_text())
+#: learning margin of the mazes: mean of the last 10 evaluations minus mean of the first 3
+MAZE_MARGIN = 0.05
+
+
+def her_fetch_push_250k(seed: int) -> float:
+    """The committed HER run's 500-goal success at 250k steps for ``seed``."""
+    (row,) = [r for r in FETCH_PUSH_250K if r["curriculum"] == "uniform" and r["seed"] == seed]
+    return row["eval/success_rate"]
+
+
+def learning_gain(history: list[dict]) -> tuple[float, list[float]]:
+    success = [h["eval/success_rate"] for h in history]
+    return sum(success[-10:]) / 10 - sum(success[:3]) / 3, success
+
+
+def train_to_checkpoint(compose, tmp_path: Path, overrides: list[str]) -> list[dict]:
+    cfg = compose([*overrides, "trainer.progress_bar=false"])
+    trainer = Trainer(cfg, tmp_path)  # default callbacks: the final checkpoint is written
+    try:
+        return trainer.train()
+    finally:
+        trainer.close()
 
 
 @pytest.mark.slow
 def test_fetch_push_her_reaches_half_success_by_250k_steps(compose, tmp_path):
-    """HER, Baselines schedule, 2 envs: eval success >= 0.5 by 250k env steps (50 epochs).
+    """HER, Baselines schedule, 2 envs: the final policy meets >= 0.5 of 500 goals at 250k env steps.
 
-    The foundation issue's target, not met: seeds 0 and 1 stay at the do-nothing floor (0.07 and 0.09
-    on 500 goals at 250k, against 0.068 met at reset). Continued to 500k they leave it late, seed 1
-    from ~400k: 0.12 and 0.35 on the same goals at 500k (docs/results/README.md).
+    The foundation issue's target, not met: the committed seeds 0 and 1 score 0.074 and 0.092 on
+    those goals at 250k (0.068 are met at reset). Continued to 500k they leave the floor late, seed
+    1 from ~400k: 0.12 and 0.35 at 500k (docs/results/README.md).
     """
-    cfg = compose(["env=fetch_push", "logger=csv", "trainer.n_epochs=50", "trainer.progress_bar=false", "seed=0"])
-    history = Trainer(cfg, tmp_path).train()
+    history = train_to_checkpoint(compose, tmp_path, ["env=fetch_push", "logger=csv", "seed=0"])
     assert history[-1]["env_steps"] == 250_000
-    assert max(h["eval/success_rate"] for h in history[-5:]) >= 0.5, [h["eval/success_rate"] for h in history]
-
-
-@pytest.mark.slow
-def test_maze_a_her_learns(compose, tmp_path):
-    """HER on MazeA, 30 epochs (30k steps): eval success climbs well above its first epochs.
-
-    Measured (docs/results/maze, seeds 0-1): first 3 epochs 0.03-0.07, last 10 epochs mean 0.20-0.22,
-    max 0.40. MazeA is far from solved at this budget.
-    """
-    cfg = compose(["env=maze_a", "logger=none", "trainer.n_epochs=30", "trainer.progress_bar=false", "seed=0"])
-    success = [h["eval/success_rate"] for h in Trainer(cfg, tmp_path).train()]
-    first, last = sum(success[:3]) / 3, sum(success[-10:]) / 10
-    assert max(success[-10:]) >= 0.3 and last >= 2 * first, success
+    final = evaluate_checkpoint(tmp_path, episodes=500, seed=0)
+    assert final["eval/success_rate"] >= 0.5, final
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
-def test_fetch_push_vds_her_curve(compose, tmp_path, seed):
-    """VDS+HER on FetchPush for the same 250k steps as the HER curve; prints the curve for the issue note.
+def test_fetch_push_vds_her_leaves_the_floor_before_her(compose, tmp_path, seed):
+    """VDS+HER (``vds_light``) on FetchPush, 250k steps: on the 500 common goals, the final policy
+    scores at least twice the do-nothing floor and no less than HER did at the same steps.
 
-    ``vds_light`` (the released code's 256 x 40 ensemble schedule) is what docs/results/fetch_push measured
-    (final policy on 500 goals: seed 0 0.35, seed 1 0.13);
-    ``curriculum=vds`` (the paper's 1000 x 100) is about 5x slower on a CPU (benchmarks/vds_overhead.py).
+    Committed runs (docs/results/fetch_push): seed 0 0.348, seed 1 0.134, floor 0.068 (so 2x is
+    0.136: seed 1 missed it by 0.002), HER 0.074 and 0.092. ``curriculum=vds`` (the paper's
+    1000 x 100 ensemble schedule) is ~5x slower here (benchmarks/vds_overhead.py).
     """
-    cfg = compose(
-        ["env=fetch_push", "curriculum=vds_light", "logger=csv", "trainer.progress_bar=false", f"seed={seed}"]
-    )
-    history = Trainer(cfg, tmp_path).train()
-    print([(h["env_steps"], h["eval/success_rate"]) for h in history])
+    overrides = ["env=fetch_push", "curriculum=vds_light", "logger=csv", f"seed={seed}"]
+    history = train_to_checkpoint(compose, tmp_path, overrides)
     assert history[-1]["env_steps"] == 250_000
+    final = evaluate_checkpoint(tmp_path, episodes=500, seed=0)
+    print(final)
+    assert final["eval/success_rate"] >= 2 * final["eval/success_at_start"], final
+    assert final["eval/success_rate"] >= her_fetch_push_250k(seed), final
+
+
+@pytest.mark.slow
+def test_maze_a_her_learns(compose, tmp_path):
+    """HER on MazeA, 30 epochs (30k steps): the mean of the last 10 evaluations exceeds the mean of
+    the first 3 by at least ``MAZE_MARGIN`` (0.05).
+
+    Committed runs (docs/results/maze, uniform seeds 0-2): gains 0.153, 0.140, 0.152 (first 3
+    epochs 0.07-0.10, last 10 0.22-0.24). A 20-episode evaluation has a std of ~0.09 at 0.2, so
+    the gain's noise is ~0.06: the margin is a third of the measured gain.
+    """
+    cfg = compose(["env=maze_a", "logger=none", "trainer.n_epochs=30", "trainer.progress_bar=false", "seed=0"])
+    gain, success = learning_gain(Trainer(cfg, tmp_path, callbacks=[]).train())
+    assert gain >= MAZE_MARGIN, success
 
 
 @pytest.mark.slow
@@ -57,7 +96,21 @@ def test_fetch_push_vds_her_curve(compose, tmp_path, seed):
 @pytest.mark.parametrize("curriculum", ["vds_light", "uniform"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_maze_curves_with_heatmaps(compose, tmp_path, maze, curriculum, seed):
-    """Issue 4's learning check (docs/results/maze): 30 epochs, goal-space figures every 10 epochs."""
+    """docs/results/maze's runs (30 epochs, figures every 10): every run learns by ``MAZE_MARGIN``,
+    and VDS puts more probability on the frontier of the solved region than uniform goals do.
+
+    Learning gains of the committed runs (last 10 minus first 3 evaluations): maze_a uniform 0.153,
+    0.140, 0.152; maze_a vds_light 0.185, 0.197, 0.242; maze_b uniform 0.152, 0.085, 0.053;
+    maze_b vds_light 0.168, 0.007, 0.103. maze_b vds_light seed 1 (0.007: its first three
+    evaluations were high by chance, 0.233) misses the margin; the test fails there honestly.
+
+    The frontier (``viz.goal_maps.frontier_mass``): free grid goals whose neighbourhood holds both a
+    goal the final policy reaches and one it does not. Uniform goals put exactly the frontier's
+    share of the grid there; VDS must put at least 1.2x that share (measured on the maze_a and
+    maze_b vds_light seed-0 runs of this code: see the issue note).
+    """
+    from vds_torchrl.viz.goal_maps import frontier_mass, maze_goal_maps
+
     cfg = compose(
         [
             f"env={maze}",
@@ -70,6 +123,15 @@ def test_maze_curves_with_heatmaps(compose, tmp_path, maze, curriculum, seed):
             "trainer.progress_bar=false",
         ]
     )
-    history = Trainer(cfg, tmp_path, callbacks=run_callbacks(cfg)).train()
-    print([(h["env_steps"], h["eval/success_rate"]) for h in history])
+    trainer = Trainer(cfg, tmp_path, callbacks=run_callbacks(cfg))
+    gain, success = learning_gain(trainer.train())
     assert len(list((tmp_path / "figures").glob("goal_space_epoch*.png"))) == 3
+    mass, share = frontier_mass(maze_goal_maps(trainer, grid=25))
+    trainer.close()
+    print({"gain": gain, "success": success, "frontier_mass": mass, "frontier_share": share})
+    assert gain >= MAZE_MARGIN, success
+    assert 0 < share < 1, "no frontier: the policy reaches all or none of the grid goals"
+    if curriculum == "uniform":
+        assert mass == pytest.approx(share)
+    else:
+        assert mass >= 1.2 * share, (mass, share)

@@ -21,8 +21,6 @@ from vds_torchrl.viz import heatmaps
 from vds_torchrl.viz.callbacks import GoalFigures, run_callbacks
 from vds_torchrl.viz.heatmaps import fetch_goal_maps, main, maze_goal_maps, render_goal_figures
 
-pytest.importorskip("matplotlib")
-
 TINY = ["debug=smoke", "logger=none", "algo.hidden=32"]
 MAZE_VDS = [*TINY, "env=maze_a", "curriculum=vds", "viz.every=1", "viz.grid=9"]
 
@@ -59,17 +57,29 @@ def maze_run(tmp_path_factory):
 
 
 def direct_success(trainer, goals: torch.Tensor) -> torch.Tensor:
-    """Last-step success by an explicit step loop (no ``rollout``), one env per goal."""
+    """Success after each of the ``T`` steps, ``[T, G]`` (bool), by an explicit step loop (no ``rollout``)."""
     k = trainer.keys
     env = MazeEnv(trainer.base_env.maze_name, num_envs=goals.shape[0], max_episode_steps=trainer.T)
     td = env.reset()
     td.set(k.desired_goal, goals)
+    steps = []
     with torch.no_grad():
         for _ in range(trainer.T):
             td = env.step(trainer.agent.policy(td))
-            success = td.get(("next", k.is_success)).reshape(-1)
+            steps.append(td.get(("next", k.is_success)).reshape(-1))
             td = step_mdp(td)
-    return success
+    return torch.stack(steps)
+
+
+def overshooting_policy(keys, turn_at: float = 0.0) -> TensorDictModule:
+    """A scripted policy: full speed along ``+x[0]`` (down maze A's free column 1) until ``x[0] >= turn_at``,
+    then back: it passes the goals on its way, then oscillates around ``turn_at`` for the rest of the episode."""
+
+    def act(obs: torch.Tensor) -> torch.Tensor:
+        down = torch.where(obs[..., :1] < turn_at, 1.0, -1.0)
+        return torch.cat([down, torch.zeros_like(down)], dim=-1)
+
+    return TensorDictModule(act, in_keys=[keys.observation], out_keys=[keys.action])
 
 
 # ---------------------------------------------------------------------------- mazes
@@ -82,15 +92,23 @@ def test_training_writes_the_figure(maze_run):
     assert len(history) == 1
 
 
-def test_success_panel_equals_a_direct_rollout(maze_run):
+def test_success_panel_equals_a_direct_rollout(maze_run, monkeypatch):
+    """The panel is the LAST-step success: a scripted policy meets some goals only at the first step,
+    some only part-way, some at the end, and the panel must agree with a direct rollout's last step only."""
     trainer = maze_run[0]
-    maps = maze_goal_maps(trainer, grid=9)
-    free = np.argwhere(maps.free)
-    dist = np.linalg.norm(maps.goals[maps.free] - maps.start, axis=-1)
-    picks = free[[int(dist.argmin()), int(dist.argmax()), len(free) // 2]]  # nearest, farthest, a middle one
-    goals = torch.as_tensor(maps.goals[picks[:, 0], picks[:, 1]])
-    expected = direct_success(trainer, goals).float().numpy()
-    np.testing.assert_array_equal(maps.success[picks[:, 0], picks[:, 1]], expected)
+    monkeypatch.setattr(trainer.agent, "policy", overshooting_policy(trainer.keys))
+    maps = maze_goal_maps(trainer, grid=41)  # fine enough that goals lie within 0.1 of the path (x[1] = -0.77)
+    goals = torch.as_tensor(maps.goals[maps.free])
+    steps = direct_success(trainer, goals).numpy()  # [T, G]
+    first, any_step, last = steps[0], steps.any(0), steps[-1]
+    panel = maps.success[maps.free]
+    np.testing.assert_array_equal(panel, last.astype(float))
+    # the scripted path separates the three definitions, so agreeing with `last` is evidence
+    assert 0 < last.sum() < last.size
+    assert (first & ~last).any()  # met at the first step, left behind
+    assert (any_step & ~first & ~last).any()  # passed on the way only
+    assert (last & ~first).any()  # reached only later
+    assert (panel != first).any() and (panel != any_step).any()
 
 
 def test_success_panel_follows_the_goals(maze_run, monkeypatch):
@@ -256,7 +274,8 @@ def small_png(path):
 
 
 def test_log_images_to_wandb(tmp_path):
-    wandb = pytest.importorskip("wandb")
+    import wandb
+
     png = small_png(tmp_path / "goal_space.png")
     MetricsSink(tmp_path).log_image("goal_space", png, step=123)  # no logger: nothing happens
     sink = MetricsSink(tmp_path, {"wandb": fake_wandb_logger()})
@@ -283,7 +302,6 @@ def test_log_images_to_csv(tmp_path):
 
 
 def test_log_images_never_raises(tmp_path, caplog):
-    pytest.importorskip("wandb")
     png = small_png(tmp_path / "goal_space.png")
     sink = MetricsSink(tmp_path, {"wandb": fake_wandb_logger()})
     with caplog.at_level(logging.WARNING):
@@ -294,3 +312,23 @@ def test_log_images_never_raises(tmp_path, caplog):
     with caplog.at_level(logging.WARNING):
         sink.log_image("goal_space", png, step=2)  # the run itself fails
     assert "image logging failed" in caplog.text and "wandb is gone" in caplog.text
+
+
+def test_frontier_mass_counts_the_rim_of_the_solved_region():
+    """A 5 x 5 free grid solved on its left two columns: the frontier is columns 1 and 2."""
+    import numpy as np
+
+    from vds_torchrl.viz.goal_maps import MazeGoalMaps, frontier_mass
+
+    free = np.ones((5, 5), bool)
+    success = np.zeros((5, 5))
+    success[:, :2] = 1
+    p = np.zeros((5, 5))
+    p[:, 2] = 0.5 / 5  # half the mass on the unsolved side of the rim
+    p[:, 4] = 0.5 / 5  # half far from it
+    blank = np.zeros((5, 5))
+    maps = MazeGoalMaps("A", blank[0], blank, free, success, blank, p, None, "", "", blank[:0], blank[0, :2], blank)
+    mass, share = frontier_mass(maps)
+    assert (mass, share) == (pytest.approx(0.5), pytest.approx(10 / 25))
+    maps.probability = np.full((5, 5), 1 / 25)  # uniform: mass = share
+    assert frontier_mass(maps)[0] == pytest.approx(share)

@@ -38,6 +38,7 @@ __all__ = [
     "FetchGoalMaps",
     "MazeGoalMaps",
     "fetch_goal_maps",
+    "frontier_mass",
     "goal_distribution",
     "goal_values",
     "grid_goals",
@@ -249,6 +250,30 @@ def maze_goal_maps(trainer, grid: int = 41) -> MazeGoalMaps:
         start=start.numpy(),
         layout=family.layout.numpy(),
     )
+
+
+def frontier_mass(maps: MazeGoalMaps) -> tuple[float, float]:
+    """``(mass, share)``: the curriculum's probability on the frontier of the solved region, and the
+    share of free grid goals that the frontier holds (the mass a uniform curriculum puts there).
+
+    Frontier: the free grid goals whose 3 x 3 neighbourhood of free goals holds both a goal the
+    policy reaches and one it does not (the rim of the solved region, on both sides). ``mass / share``
+    above 1 is the paper's Figure 4 claim: VDS samples where the policy is learning.
+    """
+    free = maps.free
+    solved = free & (np.nan_to_num(maps.success) > 0.5)
+    unsolved = free & ~solved
+
+    def near(mask: np.ndarray) -> np.ndarray:
+        padded = np.pad(mask, 1, constant_values=False)
+        n = mask.shape[0]
+        return np.any(
+            [padded[1 + di : 1 + di + n, 1 + dj : 1 + dj + n] for di in (-1, 0, 1) for dj in (-1, 0, 1)], axis=0
+        )
+
+    frontier = free & near(solved) & near(unsolved)
+    mass = float(np.nan_to_num(maps.probability)[frontier].sum())
+    return mass, float(frontier.sum() / max(1, free.sum()))
 
 
 def is_fetch(env) -> bool:
