@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 
+import pytest
 import torch
 
 from vds_torchrl.trainers import Trainer
@@ -78,17 +79,25 @@ def test_success_at_start_is_what_a_still_policy_scores(compose, tiny, tmp_path)
     assert 0.0 < at_start < 0.3 and success == at_start, (success, at_start)
 
 
-def test_fetch_reach_learns(compose, tmp_path):
-    """Baselines schedule on FetchReach: eval success >= 0.9 within 2 epochs of 10 cycles.
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_fetch_reach_learns(compose, tmp_path, seed):
+    """Every seed: the default ``vds-train`` run (FetchReach, 5 epochs of 10 cycles, Baselines schedule)
+    ends with a policy that meets >= 0.9 of 100 evaluation goals.
 
-    Measured over 100 eval episodes at epoch 2 (1 thread): seeds 0-3 give 0.93, 0.68, 0.97, 0.85,
-    so early FetchReach learning is not yet stable for every seed; seed 2 is the one checked here.
+    Measured (100 episodes after each epoch, 1 thread), seeds 0-3: 0.76 0.82 0.98 0.96 1.00 /
+    0.91 0.79 0.91 0.99 1.00 / 0.67 0.92 1.00 0.99 1.00 / 0.65 0.83 0.98 1.00 1.00. Two epochs are
+    not enough for every seed (0.79-0.92), three are (0.91-1.00); the learner is robust at the default
+    budget, so that is what is checked, for every seed rather than a chosen one.
     """
-    overrides = ["logger=none", "trainer.n_epochs=2", "trainer.n_test_rollouts=50", "trainer.progress_bar=false"]
-    trainer = Trainer(compose([*overrides, "seed=2"]), tmp_path)
-    assert trainer.n_cycles == 10
+    cfg = compose(["logger=none", "trainer.n_test_rollouts=1", "trainer.progress_bar=false", f"seed={seed}"])
+    trainer = Trainer(cfg, tmp_path, callbacks=[])
+    assert (trainer.n_epochs, trainer.n_cycles) == (5, 10)  # the task's default budget
     history = trainer.train()
-    assert max(h["eval/success_rate"] for h in history) >= 0.9, [h["eval/success_rate"] for h in history]
+    trainer.cfg.trainer.n_test_rollouts = 50  # the final policy on 100 goals (training never reads eval)
+    success, _ = trainer.evaluate()
+    trainer.close()
+    assert history[-1]["env_steps"] == 5 * 10 * 2 * 50
+    assert success >= 0.9, (success, [h["eval/success_rate"] for h in history])
 
 
 def test_maze_a_learns_the_goals_near_the_start(compose, tmp_path):
