@@ -104,10 +104,14 @@ def test_maze_curves_with_heatmaps(compose, tmp_path, maze, curriculum, seed):
     maze_b vds_light 0.168, 0.007, 0.103. maze_b vds_light seed 1 (0.007: its first three
     evaluations were high by chance, 0.233) misses the margin; the test fails there honestly.
 
-    The frontier (``viz.goal_maps.frontier_mass``): free grid goals whose neighbourhood holds both a
-    goal the final policy reaches and one it does not. Uniform goals put exactly the frontier's
-    share of the grid there; VDS must put at least 1.2x that share (measured on the maze_a and
-    maze_b vds_light seed-0 runs of this code: see the issue note).
+    The frontier (``viz.goal_maps.frontier_mass``, grid 25): free grid goals whose neighbourhood holds
+    both a goal the final policy reaches and one it does not. Uniform goals put exactly the
+    frontier's share of the grid there; the paper's claim (and docs/results' reading of the
+    figures) is that VDS puts more. Not met by this code's seed-0 runs at 30 epochs (2026-12-15):
+    maze_a frontier mass 0.106 against a share of 0.109 (0.97x), maze_b 0.062 against 0.094 (0.66x).
+    VDS there puts about 2x the uniform mass on goals the policy already reaches, deep inside the
+    solved region (2.2x on solved goals >= 4 grid steps from any unsolved one), and less than
+    uniform just outside it (0.75x and 0.51x within 2 steps). The test fails there honestly.
     """
     from vds_torchrl.viz.goal_maps import frontier_mass, maze_goal_maps
 
@@ -134,4 +138,4 @@ def test_maze_curves_with_heatmaps(compose, tmp_path, maze, curriculum, seed):
     if curriculum == "uniform":
         assert mass == pytest.approx(share)
     else:
-        assert mass >= 1.2 * share, (mass, share)
+        assert mass > share, (mass, share)
