@@ -64,6 +64,7 @@ UPDATES_PER_CYCLE = 40
 BATCH = 256
 HIDDEN, LAYERS = 256, 3
 TARGET_VS_SB3 = 2.0
+MODES = ("fp32", "bf16")  # trainer.precision modes measured
 TARGET_VS_ROOFLINE = 0.8
 PARTS = ("collect", "store", "sample", "update", "target_and_curriculum", "other")
 
@@ -118,7 +119,7 @@ def load_average() -> float | None:
 
 
 # ---------------------------------------------------------------------------- ours
-def make_trainer(run_dir: str, n_cycles: int, device: str, threads: int | None, seed: int = 0):
+def make_trainer(run_dir: str, n_cycles: int, device: str, threads: int | None, seed: int = 0, precision: str = "fp32"):
     from vds_torchrl.config import compose_config
     from vds_torchrl.trainers import Trainer
 
@@ -135,6 +136,7 @@ def make_trainer(run_dir: str, n_cycles: int, device: str, threads: int | None, 
         f"env.num_envs={NUM_ENVS}",
         f"algo.n_batches={UPDATES_PER_CYCLE}",
         f"algo.batch_size={BATCH}",
+        f"trainer.precision={precision}",
     ]
     if threads:
         overrides.append(f"trainer.num_threads={threads}")
@@ -155,6 +157,13 @@ def instrument(trainer) -> Timers:
     for sim in base_env.simulators:
         timers.wrap(sim, "step", "env_sim")
     return timers
+
+
+def mode_round(trainer, n_cycles: int) -> float:
+    """Env steps per second of one epoch of ``n_cycles`` cycles (cycles only, as ``env_steps_per_s``)."""
+    trainer.n_cycles = n_cycles
+    m = trainer.train(epochs=1)[-1]
+    return n_cycles * STEPS_PER_CYCLE / (m["time/collect_s"] + m["time/update_s"] + m["time/curriculum_s"])
 
 
 def trainer_round(trainer, timers: Timers, n_cycles: int) -> dict[str, float]:
@@ -397,6 +406,14 @@ def main() -> None:
     run_dir = tempfile.mkdtemp(prefix="vds_throughput_")
     trainer = make_trainer(run_dir, n_cycles=2 if args.quick else 3, device=args.device, threads=args.threads)
     trainer.train(epochs=1)[-1]  # warm-up: fills the buffer past one batch, first updates
+    # the other precision modes: the same loop with trainer.precision=<mode>, timed in the same rounds
+    modes = {
+        name: make_trainer(tempfile.mkdtemp(prefix=f"vds_throughput_{name}_"), 2, args.device, args.threads, 0, name)
+        for name in MODES
+        if name != "fp32"
+    }
+    for other in modes.values():
+        other.train(epochs=1)
     timers = instrument(trainer)
     trainer_round(trainer, timers, 1)  # warm the wrappers
 
@@ -431,6 +448,8 @@ def main() -> None:
     for r in range(rounds):
         for k, v in trainer_round(trainer, timers, cycles).items():
             per_round[k].append(v)
+        for name, other in modes.items():
+            per_round[f"{name}_env_steps_per_s"].append(mode_round(other, cycles))
         t_env = time_raw_env(env, rng, 200, env_state)
         order = list(pures) if r % 2 == 0 else list(pures)[::-1]  # alternate which optimizer goes first
         t_upd = {opt: time_pure_update(pures[opt], UPDATES_PER_CYCLE) for opt in order}
@@ -526,6 +545,11 @@ def main() -> None:
     epoch_rate = 50 * STEPS_PER_CYCLE / (50 * med["cycle_ms"] / 1e3 + 10 * eval_ms / 1e3)
 
     result: dict[str, object] = {"env_id": ENV_ID, "quick": args.quick, "clock": "wall"}
+    # one entry per precision mode (the same loop, trainer.precision=<mode>), medians over the same rounds
+    result["modes"] = {"fp32": med["env_steps_per_s"], **{n: med[f"{n}_env_steps_per_s"] for n in modes}}
+    result["mode"] = max(result["modes"], key=result["modes"].get)  # the fastest (learning parity: see README)
+    for name in modes:
+        result[f"ratio_{name}_vs_fp32"] = statistics.median(paired(f"{name}_env_steps_per_s", "env_steps_per_s"))
     result.update({k: v for k, v in wall.items() if k != "breakdown"})
     result.setdefault("sb3_env_steps_per_s", None)  # the keys stay when SB3 is not installed
     result.setdefault("ratio_vs_sb3", None)
@@ -606,6 +630,12 @@ def main() -> None:
             f" sample each {b['ours_sample_ms_each']:.2f} ms"
         )
         print("  ms over the roofline: " + ", ".join(f"{k} {v:+.0f}" for k, v in b["excess_over_roofline_ms"].items()))
+    print(
+        "modes (trainer.precision): "
+        + ", ".join(f"{n} {v:.1f}" for n, v in result["modes"].items())
+        + "".join(f"; {n}/fp32 {result[f'ratio_{n}_vs_fp32']:.2f}x" for n in modes)
+        + f"; fastest: {result['mode']}"
+    )
     print(f"\nBaselines epoch incl. 10 eval rollouts per env (wall): {epoch_rate:.1f} env-steps/s")
     if "profile_top" in result:
         print("top functions by own time (cProfile, inflated by the profiler):")

@@ -39,6 +39,14 @@ class Device(Choice):
     cuda = "cuda"  # the current CUDA device (an error where there is none)
 
 
+class Precision(Choice):
+    """Dtype of the networks' matrix products (``trainer.precision``)."""
+
+    fp32 = "fp32"  # everything in float32
+    bf16 = "bf16"  # bf16 autocast for network forward/backward; weights, optimizer, normaliser, losses fp32
+    auto = "auto"  # bf16 on CUDA and on CPUs with AMX or AVX512-BF16, else fp32
+
+
 class Disagreement(Choice):
     """f: ensemble std -> sampling weight of a candidate goal (keys of curriculum.vds.DISAGREEMENT_FUNCTIONS)."""
 
@@ -142,6 +150,7 @@ class TrainerConfig:
     n_test_rollouts: int = 10  # evaluation rollouts per parallel env per epoch
     progress_bar: bool = True  # tqdm bar with steps/s and success
     checkpoint_every: int = 1  # epochs between checkpoints (0: only at the end)
+    precision: Precision = Precision.fp32  # fp32 | bf16 | auto (mixed precision of the networks)
     num_threads: int | None = None  # torch intra-op threads; None: torch's default
 
 

@@ -12,6 +12,7 @@ from vds_torchrl.envs.specs import GoalEnvDims
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.exploration import EpsilonGaussianExploration
 from vds_torchrl.modules.networks import make_actor, make_critic, make_normalizer_module, make_policy
+from vds_torchrl.modules.precision import FP32, Autocast
 from vds_torchrl.objectives.ddpg import HERDDPGLoss
 
 
@@ -32,7 +33,9 @@ class DDPGAgent:
         lr_actor: float,
         lr_critic: float,
         polyak: float,
+        autocast: Autocast = FP32,
     ) -> None:
+        self.autocast = autocast  # precision of the networks in update() (trainer.precision)
         self.normalizer, self.actor, self.critic, self.loss = normalizer, actor, critic, loss
         self.policy = make_policy(normalizer, actor)
         self.explore_policy = TensorDictSequential(self.policy, exploration)
@@ -42,7 +45,15 @@ class DDPGAgent:
         self.target_updater = SoftUpdate(loss, eps=polyak)
 
     @classmethod
-    def from_config(cls, algo, env: EnvBase, gamma: float, device: torch.device, keys: GoalKeys = DEFAULT_KEYS):
+    def from_config(
+        cls,
+        algo,
+        env: EnvBase,
+        gamma: float,
+        device: torch.device,
+        keys: GoalKeys = DEFAULT_KEYS,
+        autocast: Autocast = FP32,
+    ):
         """Build from ``cfg.algo`` with the sizes of ``env``'s specs."""
         dims = GoalEnvDims.from_env(env, keys)
         obs, goal, act, max_u = dims.observation, dims.goal, dims.action, dims.max_action
@@ -60,13 +71,14 @@ class DDPGAgent:
             clip_return=algo.clip_return,
             keys=keys,
         )
-        return cls(normalizer, actor, critic, exploration, loss, algo.lr_actor, algo.lr_critic, algo.polyak)
+        return cls(normalizer, actor, critic, exploration, loss, algo.lr_actor, algo.lr_critic, algo.polyak, autocast)
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
         """One DDPG step on a replay batch (critic then actor, like Baselines); returns its losses."""
-        self.normalizer(batch)
+        self.normalizer(batch)  # fp32, outside autocast
         self.normalizer(batch.get("next"))
-        losses = self.loss(batch)
+        with self.autocast():  # bf16 matrix products when trainer.precision asks; the losses come out fp32
+            losses = self.loss(batch)
         self.critic_optim.zero_grad(set_to_none=True)
         self.actor_optim.zero_grad(set_to_none=True)
         # the two losses touch disjoint parameter sets (critic params are detached in the actor loss)

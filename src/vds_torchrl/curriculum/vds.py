@@ -29,6 +29,7 @@ from vds_torchrl.curriculum.base import Curriculum
 from vds_torchrl.envs.specs import GoalEnvDims
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.ensemble import EnsembleQFunction
+from vds_torchrl.modules.precision import FP32, Autocast
 from vds_torchrl.objectives.ensemble import EnsembleTDLoss
 
 __all__ = [
@@ -119,6 +120,7 @@ class VDSGoalTransform(Transform):
         keys: GoalKeys = DEFAULT_KEYS,
         history: int = 50,
         generator: torch.Generator | None = None,
+        autocast: Autocast = FP32,
     ) -> None:
         if disagreement not in DISAGREEMENT_FUNCTIONS:
             raise ValueError(
@@ -133,7 +135,7 @@ class VDSGoalTransform(Transform):
         self.n_candidates, self.disagreement, self.keys = int(n_candidates), disagreement, keys
         self.f = DISAGREEMENT_FUNCTIONS[disagreement]
         self._candidate_sampler, self._family = candidate_sampler, family
-        self.history, self.generator = int(history), generator
+        self.history, self.generator, self.autocast = int(history), generator, autocast
         self.recent_goals: torch.Tensor | None = None  # [<= history, goal_dim], oldest first
         self.last_proposal: dict[str, torch.Tensor] = {}
         self._stats: list[torch.Tensor] = []  # per proposal: disagreement mean, std, goal entropy
@@ -170,7 +172,8 @@ class VDSGoalTransform(Transform):
     @torch.no_grad()
     def propose(self, observation: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
         """One VDS goal per row: ``observation [B, obs_dim]``, ``candidates [B, N, goal_dim]`` -> ``[B, goal_dim]``."""
-        std, q_mean = value_disagreement(self.ensemble, self.policy, observation, candidates, self.keys)
+        with self.autocast():  # the networks' precision; their Q values come out fp32
+            std, q_mean = value_disagreement(self.ensemble, self.policy, observation, candidates, self.keys)
         p = goal_probabilities(std, self.f)
         choice = torch.multinomial(p, 1, generator=self.generator).squeeze(-1)
         chosen = candidates[torch.arange(candidates.shape[0], device=candidates.device), choice]
@@ -274,13 +277,16 @@ class VDSCurriculum(Curriculum):
         keys: GoalKeys = DEFAULT_KEYS,
         device: str | torch.device = "cpu",
         history: int = 50,
+        autocast: Autocast = FP32,
     ) -> None:
-        self.ensemble, self.keys, self.device = ensemble, keys, torch.device(device)
+        self.ensemble, self.keys, self.device, self.autocast = ensemble, keys, torch.device(device), autocast
         self.batch_size, self.n_batches = int(batch_size), int(n_batches)
         self.loss = EnsembleTDLoss(ensemble, policy, gamma=gamma, clip_return=clip_return, keys=keys)
         self.optimizer = torch.optim.Adam(ensemble.params.values(True, True), lr=lr)
         self.target_updater = SoftUpdate(self.loss, eps=polyak)
-        self.transform = VDSGoalTransform(ensemble, policy, n_candidates, disagreement, keys=keys, history=history)
+        self.transform = VDSGoalTransform(
+            ensemble, policy, n_candidates, disagreement, keys=keys, history=history, autocast=autocast
+        )
         self._episodes_seen = 0  # replay.write_count at the last normaliser update
 
     def wrap_env(self, env: EnvBase) -> EnvBase:
@@ -311,7 +317,9 @@ class VDSCurriculum(Curriculum):
         rows = torch.arange(len(replay), device=self.device)
         losses, q = [], []
         for _ in range(self.n_batches):
-            out = self.loss(self._sample(replay, rows, self.batch_size))
+            batch = self._sample(replay, rows, self.batch_size)
+            with self.autocast():
+                out = self.loss(batch)
             self.optimizer.zero_grad(set_to_none=True)
             out["loss_value"].backward()
             self.optimizer.step()
@@ -345,7 +353,14 @@ class VDSCurriculum(Curriculum):
 
 
 def make_vds_curriculum(
-    cfg, env: EnvBase, agent, replay, gamma: float, device, keys: GoalKeys = DEFAULT_KEYS
+    cfg,
+    env: EnvBase,
+    agent,
+    replay,
+    gamma: float,
+    device,
+    keys: GoalKeys = DEFAULT_KEYS,
+    autocast: Autocast = FP32,
 ) -> VDSCurriculum:
     """Build :class:`VDSCurriculum` from ``cfg.curriculum`` (and ``cfg.algo`` for the shared settings).
 
@@ -380,4 +395,5 @@ def make_vds_curriculum(
         clip_return=a.clip_return,
         keys=keys,
         device=device,
+        autocast=autocast,
     )

@@ -31,7 +31,8 @@ class DeterministicActorNet(nn.Module):
         self.max_action = max_action
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.max_action * torch.tanh(self.mlp(x))
+        # .float(): under bf16 autocast the action (and the action-L2 penalty on it) stays fp32
+        return self.max_action * torch.tanh(self.mlp(x).float())
 
 
 class QNet(nn.Module):
@@ -45,7 +46,8 @@ class QNet(nn.Module):
         self.max_action = max_action
 
     def forward(self, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        return self.mlp(torch.cat([x, action / self.max_action], dim=-1))
+        # .float(): under bf16 autocast Q values, TD targets and every loss reduction stay fp32
+        return self.mlp(torch.cat([x, action / self.max_action], dim=-1)).float()
 
 
 def make_normalizer_module(

@@ -18,6 +18,7 @@ from vds_torchrl.envs.factory import make_env
 from vds_torchrl.envs.specs import GoalEnvDims
 from vds_torchrl.errors import ConfigError
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+from vds_torchrl.modules.precision import FP32, Autocast, resolve_precision
 from vds_torchrl.replay.her import EpisodeMemmapStorage, EpisodeReplayBuffer
 from vds_torchrl.validation import validate_config
 
@@ -61,9 +62,16 @@ def discount(cfg: DictConfig, episode_length: int) -> float:
     return cfg.algo.gamma if cfg.algo.gamma is not None else 1.0 - 1.0 / episode_length
 
 
-def make_agent(cfg: DictConfig, env: EnvBase, gamma: float, device: torch.device, keys: GoalKeys = DEFAULT_KEYS):
+def make_agent(
+    cfg: DictConfig,
+    env: EnvBase,
+    gamma: float,
+    device: torch.device,
+    keys: GoalKeys = DEFAULT_KEYS,
+    autocast: Autocast = FP32,
+):
     """The ``algo.name`` agent of the algorithm registry."""
-    return ALGORITHMS[cfg.algo.name].agent_class().from_config(cfg.algo, env, gamma, device, keys)
+    return ALGORITHMS[cfg.algo.name].agent_class().from_config(cfg.algo, env, gamma, device, keys, autocast=autocast)
 
 
 def relabel_probability(her_cfg) -> float:
@@ -106,7 +114,7 @@ def make_curriculum(cfg: DictConfig, **components) -> Curriculum:
     """The ``curriculum.method`` entry of the curriculum registry, labelled ``curriculum.name``.
 
     ``components`` are what a curriculum may use: ``env``, ``agent``, ``replay``, ``gamma``,
-    ``device``, ``keys``.
+    ``device``, ``keys``, ``autocast`` (the run's precision).
     """
     curriculum = CURRICULA[cfg.curriculum.method].builder()(cfg, **components)
     curriculum.name = cfg.curriculum.name
@@ -135,7 +143,10 @@ def build_components(cfg: DictConfig, run_dir: Path, keys: GoalKeys = DEFAULT_KE
     seed_everything(cfg.seed)
     train_env, eval_env = make_envs(cfg, device, keys)
     gamma = discount(cfg, train_env.max_episode_steps)
-    agent = make_agent(cfg, train_env, gamma, device, keys)
+    autocast = resolve_precision(cfg.trainer.precision, device)
+    agent = make_agent(cfg, train_env, gamma, device, keys, autocast)
     replay = make_replay(cfg, train_env, run_dir, device, keys)
-    curriculum = make_curriculum(cfg, env=train_env, agent=agent, replay=replay, gamma=gamma, device=device, keys=keys)
+    curriculum = make_curriculum(
+        cfg, env=train_env, agent=agent, replay=replay, gamma=gamma, device=device, keys=keys, autocast=autocast
+    )
     return Components(train_env, eval_env, agent, replay, curriculum, gamma, device)
