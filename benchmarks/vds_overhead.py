@@ -183,11 +183,14 @@ def bench_proposal(n_calls: int) -> dict:
 
 
 # ---------------------------------------------------------------------------- epoch time
-def make_trainer(curriculum: str, run_dir: str, n_cycles: int, threads: int | None, extra: list[str]):
+def make_trainer(
+    curriculum: str, run_dir: str, n_cycles: int, threads: int | None, extra: list[str], precision: str = "fp32"
+):
     from vds_torchrl.trainers import Trainer
 
     overrides = [
         *extra,
+        f"trainer.precision={precision}",
         "device=cpu",
         "seed=0",
         f"trainer.n_cycles={n_cycles}",
@@ -202,7 +205,12 @@ def make_trainer(curriculum: str, run_dir: str, n_cycles: int, threads: int | No
 
 
 def bench_epochs(
-    rounds: int, n_cycles: int, threads: int | None, paper_update_scale: int = 1, warmup: bool = True
+    rounds: int,
+    n_cycles: int,
+    threads: int | None,
+    paper_update_scale: int = 1,
+    warmup: bool = True,
+    precision: str = "fp32",
 ) -> dict:
     """Interleaved cycles of the three curricula; ``paper_update_scale > 1`` runs the paper preset with
     ``1 / scale`` of its ensemble updates and multiplies its curriculum time back (each update costs the
@@ -214,7 +222,9 @@ def bench_epochs(
         extra["paper"] = [f"curriculum.ensemble_n_batches={100 // paper_update_scale}"]
         scale["paper"] = paper_update_scale
     with tempfile.TemporaryDirectory() as tmp:
-        trainers = {k: make_trainer(c, os.path.join(tmp, k), n_cycles, threads, extra[k]) for k, c in names.items()}
+        trainers = {
+            k: make_trainer(c, os.path.join(tmp, k), n_cycles, threads, extra[k], precision) for k, c in names.items()
+        }
         for t in trainers.values() if warmup else ():  # warm-up round (first-call costs, buffer fill)
             t.train(epochs=1)[-1]
         cycle_s: dict[str, list[float]] = {k: [] for k in trainers}
@@ -259,6 +269,9 @@ def main() -> None:
         help="torch threads (default 1: the paper's 1-CPU setting, immune to OpenMP oversubscription on a "
         "shared machine; 0 keeps torch's default)",
     )
+    parser.add_argument(
+        "--precision", default="fp32", choices=["fp32", "bf16"], help="trainer.precision of the epoch ratios"
+    )
     parser.add_argument("--out", type=Path, default=None, help="default: results/vds_overhead[.quick].json")
     args = parser.parse_args()
     if args.threads:
@@ -273,7 +286,14 @@ def main() -> None:
         flush=True,
     )
     rounds, n_cycles, scale = (2, 1, 10) if args.quick else (3, 5, 1)
-    epochs = bench_epochs(rounds, n_cycles, args.threads or None, paper_update_scale=scale, warmup=not args.quick)
+    epochs = bench_epochs(
+        rounds,
+        n_cycles,
+        args.threads or None,
+        paper_update_scale=scale,
+        warmup=not args.quick,
+        precision=args.precision,
+    )
     print(
         f"epoch time vs uniform: paper preset x{epochs['epoch_time_ratio_paper']:.2f}, "
         f"light preset x{epochs['epoch_time_ratio_light']:.2f} "
@@ -292,6 +312,7 @@ def main() -> None:
             **{k: v for k, v in epochs.items() if not k.startswith("epoch_time")},
         },
         "quick": args.quick,
+        "precision": args.precision,  # of the epoch ratios; the proposal latency above is fp32
         "env": ENV_ID,
         "num_envs": NUM_ENVS,
         "n_candidates": N_CANDIDATES,
