@@ -350,6 +350,44 @@ def roofline(t_env: float, t_update: float) -> float:
     return STEPS_PER_CYCLE / (STEPS_PER_CYCLE * t_env + UPDATES_PER_CYCLE * t_update)
 
 
+def update_flops(obs_dim: int, goal_dim: int, act_dim: int, batch: int = BATCH) -> float:
+    """Matrix-product FLOPs of one DDPG update (forward 2*B*sum(in*out) per net; backward 2x forward).
+
+    Critic loss: Q(s, a) forward + backward (3 F_c), target actor and critic on s' (F_a + F_c);
+    actor loss: pi(s) forward + backward (3 F_a), Q(s, pi(s)) forward + input gradients (2 F_c).
+    Total 6 F_c + 4 F_a (elementwise ops, Adam and the normaliser are not counted).
+    """
+
+    def forward(n_in: int, n_out: int) -> float:
+        sizes = [n_in] + [HIDDEN] * LAYERS + [n_out]
+        return 2.0 * batch * sum(a * b for a, b in zip(sizes[:-1], sizes[1:]))
+
+    f_actor = forward(obs_dim + goal_dim, act_dim)
+    f_critic = forward(obs_dim + goal_dim + act_dim, 1)
+    return 6 * f_critic + 4 * f_actor
+
+
+def gemm_flops_per_s(dtype: torch.dtype, device: str, n: int = 2048, reps: int = 10) -> float:
+    """Measured rate of a large square matrix product in ``dtype`` (the FLOP roofline's ceiling)."""
+    a = torch.randn(n, n, device=device, dtype=dtype)
+    b = torch.randn(n, n, device=device, dtype=dtype)
+    for _ in range(2):
+        a @ b
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        a @ b
+        if device != "cpu":
+            torch.cuda.synchronize()
+        best = min(best, time.perf_counter() - t0)
+    return 2.0 * n**3 / best
+
+
+def flop_roofline(t_env: float, flops: float, rate: float) -> float:
+    """``100 / (100 * t_env + 40 * update_flops / gemm_flops_per_s)``: env steps/s if updates ran at the GEMM rate."""
+    return STEPS_PER_CYCLE / (STEPS_PER_CYCLE * t_env + UPDATES_PER_CYCLE * flops / rate)
+
+
 # ---------------------------------------------------------------------------- profile
 def profile_cycles(trainer, n_cycles: int, top: int = 15) -> list[dict[str, object]]:
     """Top functions by own time over ``n_cycles`` cycles (cProfile, so ms are inflated)."""
@@ -545,9 +583,21 @@ def main() -> None:
     epoch_rate = 50 * STEPS_PER_CYCLE / (50 * med["cycle_ms"] / 1e3 + 10 * eval_ms / 1e3)
 
     result: dict[str, object] = {"env_id": ENV_ID, "quick": args.quick, "clock": "wall"}
+    # FLOP roofline per precision: the update's matrix FLOPs at the large-GEMM rate measured here
+    flops = update_flops(*dims[:3])
+    gemm = {"fp32": gemm_flops_per_s(torch.float32, args.device), "bf16": gemm_flops_per_s(torch.bfloat16, args.device)}
+    t_env_med = med["t_env_ms"] / 1e3
+    result["update_gflop"] = flops / 1e9
+    result["gemm_gflops_per_s"] = {k: v / 1e9 for k, v in gemm.items()}
+    result["flop_roofline_env_steps_per_s"] = flop_roofline(t_env_med, flops, gemm["fp32"])
+    result["ratio_vs_flop_roofline"] = med["env_steps_per_s"] / result["flop_roofline_env_steps_per_s"]
+    result["flop_roofline_bf16_env_steps_per_s"] = flop_roofline(t_env_med, flops, gemm["bf16"])
     # one entry per precision mode (the same loop, trainer.precision=<mode>), medians over the same rounds
     result["modes"] = {"fp32": med["env_steps_per_s"], **{n: med[f"{n}_env_steps_per_s"] for n in modes}}
     result["mode"] = max(result["modes"], key=result["modes"].get)  # the fastest (learning parity: see README)
+    result["ratio_bf16_vs_flop_roofline_bf16"] = (
+        result["modes"]["bf16"] / result["flop_roofline_bf16_env_steps_per_s"] if "bf16" in result["modes"] else None
+    )
     for name in modes:
         result[f"ratio_{name}_vs_fp32"] = statistics.median(paired(f"{name}_env_steps_per_s", "env_steps_per_s"))
     result.update({k: v for k, v in wall.items() if k != "breakdown"})
@@ -585,7 +635,8 @@ def main() -> None:
                     "cpu_sb3_env_steps_per_s",
                 )
                 if k in per_round
-            },
+            }
+            | {f"{n}_env_steps_per_s": per_round[f"{n}_env_steps_per_s"] for n in modes},
             **machine_info(),
             "load_average_start": load_start,
             "load_average_end": load_average(),
@@ -630,6 +681,12 @@ def main() -> None:
             f" sample each {b['ours_sample_ms_each']:.2f} ms"
         )
         print("  ms over the roofline: " + ", ".join(f"{k} {v:+.0f}" for k, v in b["excess_over_roofline_ms"].items()))
+    print(
+        f"FLOP roofline: update {result['update_gflop']:.2f} GFLOP; GEMM fp32 {result['gemm_gflops_per_s']['fp32']:.0f},"
+        f" bf16 {result['gemm_gflops_per_s']['bf16']:.0f} GFLOP/s -> fp32 {result['flop_roofline_env_steps_per_s']:.0f},"
+        f" bf16 {result['flop_roofline_bf16_env_steps_per_s']:.0f} env-steps/s; ours/fp32 FLOP roofline"
+        f" {result['ratio_vs_flop_roofline']:.2f}"
+    )
     print(
         "modes (trainer.precision): "
         + ", ".join(f"{n} {v:.1f}" for n, v in result["modes"].items())
