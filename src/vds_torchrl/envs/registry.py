@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
+from vds_torchrl.errors import ConfigError
 from vds_torchrl.registry import Registry
 
 
@@ -61,11 +62,9 @@ _add("maze_c", "vds_torchrl/MazeC-v0", _M, 50, 10, 50, "maze")
 
 def spec_for_id(env_id: str) -> EnvSpec:
     """The registry entry of a gymnasium id (one-line ConfigError if none)."""
-    for spec in ENVS._entries.values():
+    for _, spec in ENVS.items():
         if spec.id == env_id:
             return spec
-    from vds_torchrl.errors import ConfigError
-
     raise ConfigError(f"env.id={env_id}: unknown env id; choose one of {', '.join(s.id for _, s in ENVS.items())}")
 
 

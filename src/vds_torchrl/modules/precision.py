@@ -42,7 +42,7 @@ class Autocast:
 
 def resolve_precision(precision: str, device: torch.device) -> Autocast:
     """``trainer.precision`` (fp32 | bf16 | auto) on ``device`` -> the :class:`Autocast` to use."""
-    precision = str(getattr(precision, "value", precision))
+    precision = str(precision)  # a Precision member prints as its value
     bf16 = precision == "bf16" or (precision == "auto" and bf16_is_fast(device))
     return Autocast(device.type, torch.bfloat16 if bf16 else None)
 

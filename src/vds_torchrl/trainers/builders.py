@@ -30,7 +30,7 @@ EVAL_SEED_OFFSET = 1_000_003
 
 def resolve_device(name: str) -> torch.device:
     """``auto`` picks CUDA when present, else CPU."""
-    name = str(getattr(name, "value", name))
+    name = str(name)  # a Device member prints as its value
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name.startswith("cuda") and not torch.cuda.is_available():

@@ -75,6 +75,11 @@ class ProgressBar(Callback):
         self.bar.close()
 
 
+def epoch_due(trainer, every: int) -> bool:
+    """The cadence of the epoch side jobs: every ``every`` epochs (0: never mid-run) and after the last."""
+    return bool(every and trainer.epoch % every == 0) or trainer.epoch == trainer.n_epochs
+
+
 class Checkpointer(Callback):
     """Write ``checkpoint.pt`` every ``every`` epochs (0: never mid-run) and after the last one."""
 
@@ -82,7 +87,7 @@ class Checkpointer(Callback):
         self.every = int(every)
 
     def on_epoch_end(self, trainer, metrics: dict[str, float]) -> None:
-        if (self.every and trainer.epoch % self.every == 0) or trainer.epoch == trainer.n_epochs:
+        if epoch_due(trainer, self.every):
             trainer.save_checkpoint()
 
 

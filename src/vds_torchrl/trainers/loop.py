@@ -88,8 +88,7 @@ class Trainer:
         """Collect, store, update, let the curriculum learn, update targets."""
         progress = self.progress if progress is None else progress
         t0 = time.perf_counter()
-        with torch.no_grad():
-            rollout = self.collect()
+        rollout = self.collect()  # the collector runs without gradients
         progress.train_success.append(rollout.get(("next", self.keys.is_success))[:, -1].double().mean().item())
         self.store(rollout)
         t1 = time.perf_counter()

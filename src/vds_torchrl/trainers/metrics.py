@@ -37,20 +37,19 @@ import os
 from pathlib import Path
 from typing import Any
 
+from vds_torchrl.config import LoggerBackend, WandbMode
+
 log = logging.getLogger(__name__)
 
 #: metric namespaces that wandb plots against ``env_steps``
 NAMESPACES = ("train", "eval", "curriculum", "time")
 #: the x-axis of every wandb chart and the ``step`` of the CSV files
 STEP_METRIC = "env_steps"
-WANDB_MODES = ("offline", "online", "disabled")
+#: the choices of ``logger.mode`` and ``logger.backends``, from their config enums
+WANDB_MODES = tuple(m.value for m in WandbMode)
+BACKENDS = tuple(b.value for b in LoggerBackend)
 #: the CSVLogger's folder inside the run folder (its ``exp_name``; ``log_dir`` is the run folder)
 CSV_DIR = "csv"
-
-
-def _value(x: Any) -> Any:
-    """An enum member's value (``LoggerBackend.csv`` -> ``"csv"``), anything else unchanged."""
-    return getattr(x, "value", x)
 
 
 def _hydra_context() -> dict[str, Any]:
@@ -108,7 +107,7 @@ def wandb_kwargs(cfg, wandb_run_id: str | None = None) -> dict[str, Any]:
         name=f"{cfg.env.name}-{cfg.curriculum.name}-seed{cfg.seed}",
         project=cfg.logger.project,
         entity=cfg.logger.get("entity"),
-        mode=str(_value(cfg.logger.get("mode", "offline"))),
+        mode=str(cfg.logger.get("mode", "offline")),  # a config Choice prints as its value
         group=cfg.logger.get("group") or f"{cfg.env.name}-{cfg.curriculum.name}",
         tags=list(cfg.logger.get("tags") or []),
         job_type="train",
@@ -247,10 +246,10 @@ def make_metrics_sink(cfg, run_dir: Path, wandb_run_id: str | None = None) -> Me
     run continue the same wandb run.
     """
     run_dir = Path(run_dir)
-    backends = [str(_value(b)) for b in (cfg.logger.get("backends") or [])]
-    unknown = sorted(set(backends) - {"csv", "wandb"})
+    backends = [str(b) for b in (cfg.logger.get("backends") or [])]
+    unknown = sorted(set(backends) - set(BACKENDS))
     if unknown:
-        raise ValueError(f"unknown logger.backends {unknown}; choose from csv, wandb ([] for none)")
+        raise ValueError(f"unknown logger.backends {unknown}; choose from {', '.join(BACKENDS)} ([] for none)")
     sink = MetricsSink(run_dir)
     if "csv" in backends:
         from torchrl.record.loggers.csv import CSVLogger

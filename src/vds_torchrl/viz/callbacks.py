@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from vds_torchrl.trainers.callbacks import Callback
+from vds_torchrl.trainers.callbacks import Callback, default_callbacks, epoch_due
 
 
 class GoalFigures(Callback):
@@ -19,7 +19,7 @@ class GoalFigures(Callback):
         self.every, self.grid = int(every), int(grid)
 
     def on_epoch_end(self, trainer, metrics: dict[str, float]) -> None:
-        if self.every and (trainer.epoch % self.every == 0 or trainer.epoch == trainer.n_epochs):
+        if self.every and epoch_due(trainer, self.every):  # viz.every=0: no figures at all
             self.render(trainer)
 
     def render(self, trainer) -> list[Path]:
@@ -33,7 +33,5 @@ class GoalFigures(Callback):
 
 def run_callbacks(cfg) -> list[Callback]:
     """Every callback a ``vds-train`` run of ``cfg`` gets: the trainer's own plus the figures."""
-    from vds_torchrl.trainers.callbacks import default_callbacks
-
     figures = [GoalFigures(cfg.viz.every, cfg.viz.grid)] if cfg.viz.every else []
     return [*default_callbacks(cfg), *figures]
