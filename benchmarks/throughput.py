@@ -64,7 +64,8 @@ UPDATES_PER_CYCLE = 40
 BATCH = 256
 HIDDEN, LAYERS = 256, 3
 TARGET_VS_SB3 = 2.0
-MODES = ("fp32", "bf16")  # trainer.precision modes measured
+# modes measured: trainer.precision, "+compile" adds trainer.compile=true
+MODES = ("fp32", "bf16", "fp32+compile", "bf16+compile")
 TARGET_VS_ROOFLINE = 0.8
 PARTS = ("collect", "store", "sample", "update", "target_and_curriculum", "other")
 
@@ -119,7 +120,7 @@ def load_average() -> float | None:
 
 
 # ---------------------------------------------------------------------------- ours
-def make_trainer(run_dir: str, n_cycles: int, device: str, threads: int | None, seed: int = 0, precision: str = "fp32"):
+def make_trainer(run_dir: str, n_cycles: int, device: str, threads: int | None, seed: int = 0, mode: str = "fp32"):
     from vds_torchrl.config import compose_config
     from vds_torchrl.trainers import Trainer
 
@@ -136,7 +137,8 @@ def make_trainer(run_dir: str, n_cycles: int, device: str, threads: int | None, 
         f"env.num_envs={NUM_ENVS}",
         f"algo.n_batches={UPDATES_PER_CYCLE}",
         f"algo.batch_size={BATCH}",
-        f"trainer.precision={precision}",
+        f"trainer.precision={mode.split('+')[0]}",
+        f"trainer.compile={'+compile' in mode}",
     ]
     if threads:
         overrides.append(f"trainer.num_threads={threads}")
@@ -444,7 +446,7 @@ def main() -> None:
     run_dir = tempfile.mkdtemp(prefix="vds_throughput_")
     trainer = make_trainer(run_dir, n_cycles=2 if args.quick else 3, device=args.device, threads=args.threads)
     trainer.train(epochs=1)[-1]  # warm-up: fills the buffer past one batch, first updates
-    # the other precision modes: the same loop with trainer.precision=<mode>, timed in the same rounds
+    # the other modes: the same loop with trainer.precision=<p> (and trainer.compile=true), timed in the same rounds
     modes = {
         name: make_trainer(tempfile.mkdtemp(prefix=f"vds_throughput_{name}_"), 2, args.device, args.threads, 0, name)
         for name in MODES
@@ -592,7 +594,7 @@ def main() -> None:
     result["flop_roofline_env_steps_per_s"] = flop_roofline(t_env_med, flops, gemm["fp32"])
     result["ratio_vs_flop_roofline"] = med["env_steps_per_s"] / result["flop_roofline_env_steps_per_s"]
     result["flop_roofline_bf16_env_steps_per_s"] = flop_roofline(t_env_med, flops, gemm["bf16"])
-    # one entry per precision mode (the same loop, trainer.precision=<mode>), medians over the same rounds
+    # one entry per mode (the same loop, trainer.precision/compile), medians over the same rounds
     result["modes"] = {"fp32": med["env_steps_per_s"], **{n: med[f"{n}_env_steps_per_s"] for n in modes}}
     result["mode"] = max(result["modes"], key=result["modes"].get)  # the fastest (learning parity: see README)
     result["ratio_bf16_vs_flop_roofline_bf16"] = (
@@ -688,7 +690,7 @@ def main() -> None:
         f" {result['ratio_vs_flop_roofline']:.2f}"
     )
     print(
-        "modes (trainer.precision): "
+        "modes (trainer.precision[+compile]): "
         + ", ".join(f"{n} {v:.1f}" for n, v in result["modes"].items())
         + "".join(f"; {n}/fp32 {result[f'ratio_{n}_vs_fp32']:.2f}x" for n in modes)
         + f"; fastest: {result['mode']}"

@@ -184,13 +184,20 @@ def bench_proposal(n_calls: int) -> dict:
 
 # ---------------------------------------------------------------------------- epoch time
 def make_trainer(
-    curriculum: str, run_dir: str, n_cycles: int, threads: int | None, extra: list[str], precision: str = "fp32"
+    curriculum: str,
+    run_dir: str,
+    n_cycles: int,
+    threads: int | None,
+    extra: list[str],
+    precision: str = "fp32",
+    compile: bool = False,
 ):
     from vds_torchrl.trainers import Trainer
 
     overrides = [
         *extra,
         f"trainer.precision={precision}",
+        f"trainer.compile={compile}",
         "device=cpu",
         "seed=0",
         f"trainer.n_cycles={n_cycles}",
@@ -211,6 +218,7 @@ def bench_epochs(
     paper_update_scale: int = 1,
     warmup: bool = True,
     precision: str = "fp32",
+    compile: bool = False,
 ) -> dict:
     """Interleaved cycles of the three curricula; ``paper_update_scale > 1`` runs the paper preset with
     ``1 / scale`` of its ensemble updates and multiplies its curriculum time back (each update costs the
@@ -223,7 +231,8 @@ def bench_epochs(
         scale["paper"] = paper_update_scale
     with tempfile.TemporaryDirectory() as tmp:
         trainers = {
-            k: make_trainer(c, os.path.join(tmp, k), n_cycles, threads, extra[k], precision) for k, c in names.items()
+            k: make_trainer(c, os.path.join(tmp, k), n_cycles, threads, extra[k], precision, compile)
+            for k, c in names.items()
         }
         for t in trainers.values() if warmup else ():  # warm-up round (first-call costs, buffer fill)
             t.train(epochs=1)[-1]
@@ -272,6 +281,7 @@ def main() -> None:
     parser.add_argument(
         "--precision", default="fp32", choices=["fp32", "bf16"], help="trainer.precision of the epoch ratios"
     )
+    parser.add_argument("--compile", action="store_true", help="trainer.compile=true for the epoch ratios")
     parser.add_argument("--out", type=Path, default=None, help="default: results/vds_overhead[.quick].json")
     args = parser.parse_args()
     if args.threads:
@@ -293,6 +303,7 @@ def main() -> None:
         paper_update_scale=scale,
         warmup=not args.quick,
         precision=args.precision,
+        compile=args.compile,
     )
     print(
         f"epoch time vs uniform: paper preset x{epochs['epoch_time_ratio_paper']:.2f}, "
@@ -313,6 +324,7 @@ def main() -> None:
         },
         "quick": args.quick,
         "precision": args.precision,  # of the epoch ratios; the proposal latency above is fp32
+        "compile": args.compile,  # trainer.compile of the epoch ratios
         "env": ENV_ID,
         "num_envs": NUM_ENVS,
         "n_candidates": N_CANDIDATES,

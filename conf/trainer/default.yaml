@@ -9,4 +9,5 @@ n_test_rollouts: 10  # evaluation rollouts per parallel env per epoch
 progress_bar: true  # tqdm bar with steps/s and success
 checkpoint_every: 1  # epochs between checkpoints (0: only at the end)
 precision: fp32  # fp32 | bf16 | auto: bf16 autocast of the networks (weights, optimizer, normaliser, losses stay fp32)
+compile: false  # torch.compile the agent's and the VDS ensemble's loss forwards (CUDA: CUDA graphs); eager if compiling fails
 num_threads: null  # torch intra-op threads; null: torch's default

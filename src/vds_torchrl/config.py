@@ -151,6 +151,7 @@ class TrainerConfig:
     progress_bar: bool = True  # tqdm bar with steps/s and success
     checkpoint_every: int = 1  # epochs between checkpoints (0: only at the end)
     precision: Precision = Precision.fp32  # fp32 | bf16 | auto (mixed precision of the networks)
+    compile: bool = False  # torch.compile the loss forwards (agent and VDS ensemble); eager if compiling fails
     num_threads: int | None = None  # torch intra-op threads; None: torch's default
 
 

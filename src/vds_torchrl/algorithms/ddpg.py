@@ -10,6 +10,7 @@ from torchrl.objectives import SoftUpdate
 
 from vds_torchrl.envs.specs import GoalEnvDims
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+from vds_torchrl.modules.compile import CompiledOrEager, keep
 from vds_torchrl.modules.exploration import EpsilonGaussianExploration
 from vds_torchrl.modules.networks import make_actor, make_critic, make_normalizer_module, make_policy
 from vds_torchrl.modules.precision import FP32, Autocast
@@ -34,6 +35,8 @@ class DDPGAgent:
         lr_critic: float,
         polyak: float,
         autocast: Autocast = FP32,
+        compile: bool = False,
+        device: torch.device | str = "cpu",
     ) -> None:
         self.autocast = autocast  # precision of the networks in update() (trainer.precision)
         self.normalizer, self.actor, self.critic, self.loss = normalizer, actor, critic, loss
@@ -43,6 +46,7 @@ class DDPGAgent:
         self.actor_optim = torch.optim.Adam(loss.actor_network_params.values(True, True), lr=lr_actor, fused=True)
         self.critic_optim = torch.optim.Adam(loss.value_network_params.values(True, True), lr=lr_critic, fused=True)
         self.target_updater = SoftUpdate(loss, eps=polyak)
+        self._losses = CompiledOrEager(self._loss_forward, compile, torch.device(device), "DDPG update")
 
     @classmethod
     def from_config(
@@ -53,8 +57,9 @@ class DDPGAgent:
         device: torch.device,
         keys: GoalKeys = DEFAULT_KEYS,
         autocast: Autocast = FP32,
+        compile: bool = False,
     ):
-        """Build from ``cfg.algo`` with the sizes of ``env``'s specs."""
+        """Build from ``cfg.algo`` with the sizes of ``env``'s specs (``compile``: ``trainer.compile``)."""
         dims = GoalEnvDims.from_env(env, keys)
         obs, goal, act, max_u = dims.observation, dims.goal, dims.action, dims.max_action
         n = algo.normalizer
@@ -71,24 +76,40 @@ class DDPGAgent:
             clip_return=algo.clip_return,
             keys=keys,
         )
-        return cls(normalizer, actor, critic, exploration, loss, algo.lr_actor, algo.lr_critic, algo.polyak, autocast)
+        return cls(
+            normalizer,
+            actor,
+            critic,
+            exploration,
+            loss,
+            algo.lr_actor,
+            algo.lr_critic,
+            algo.polyak,
+            autocast,
+            compile=compile,
+            device=device,
+        )
+
+    def _loss_forward(self, batch: TensorDictBase) -> TensorDictBase:
+        with self.autocast():  # bf16 matrix products when trainer.precision asks; the losses come out fp32
+            return self.loss(batch)
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
         """One DDPG step on a replay batch (critic then actor, like Baselines); returns its losses."""
         self.normalizer(batch)  # fp32, outside autocast
         self.normalizer(batch.get("next"))
-        with self.autocast():  # bf16 matrix products when trainer.precision asks; the losses come out fp32
-            losses = self.loss(batch)
+        losses = self._losses(batch)  # compiled when trainer.compile=true
         self.critic_optim.zero_grad(set_to_none=True)
         self.actor_optim.zero_grad(set_to_none=True)
         # the two losses touch disjoint parameter sets (critic params are detached in the actor loss)
         (losses["loss_value"] + losses["loss_actor"]).backward()
         self.critic_optim.step()
         self.actor_optim.step()
+        compiled = self._losses.is_compiled
         return TensorDict(
-            loss_critic=losses["loss_value"].detach(),
-            loss_actor=losses["loss_actor"].detach(),
-            q_mean=losses["pred_value"].mean().detach(),
+            loss_critic=keep(losses["loss_value"], compiled),
+            loss_actor=keep(losses["loss_actor"], compiled),
+            q_mean=keep(losses["pred_value"].mean(), compiled),
         )
 
     def update_normalizer(self, observation: torch.Tensor, goal: torch.Tensor) -> None:

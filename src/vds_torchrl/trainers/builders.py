@@ -71,7 +71,8 @@ def make_agent(
     autocast: Autocast = FP32,
 ):
     """The ``algo.name`` agent of the algorithm registry."""
-    return ALGORITHMS[cfg.algo.name].agent_class().from_config(cfg.algo, env, gamma, device, keys, autocast=autocast)
+    agent_class = ALGORITHMS[cfg.algo.name].agent_class()
+    return agent_class.from_config(cfg.algo, env, gamma, device, keys, autocast=autocast, compile=cfg.trainer.compile)
 
 
 def relabel_probability(her_cfg) -> float:

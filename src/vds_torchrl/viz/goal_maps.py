@@ -125,7 +125,7 @@ def goal_values(
     observation = observation.to(trainer.device)
     ensemble = _ensemble(trainer)
     if ensemble is not None:
-        from vds_torchrl.curriculum.vds import value_disagreement
+        from vds_torchrl.curriculum.vds_proposal import value_disagreement
 
         std, q = value_disagreement(ensemble, policy, observation[None], goals[None], keys)
         return q[0], std[0], f"mean Q over the {ensemble.num_members} ensemble members"
@@ -143,7 +143,7 @@ def goal_distribution(trainer, std: torch.Tensor | None, n: int, device=None) ->
     """
     f = getattr(getattr(trainer.curriculum, "transform", None), "f", None)
     if std is not None and f is not None:
-        from vds_torchrl.curriculum.vds import goal_probabilities
+        from vds_torchrl.curriculum.vds_proposal import goal_probabilities
 
         name = getattr(trainer.curriculum.transform, "disagreement", "f")
         return goal_probabilities(std, f), f"VDS: p ∝ f(std), f = {name}"
