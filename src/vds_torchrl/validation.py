@@ -70,6 +70,18 @@ def at_most_key(other: str) -> Check:
     )
 
 
+def at_least_key(other: str) -> Check:
+    """``v >= cfg.<other>``."""
+    return Check(
+        lambda v, cfg: _number(v) and v >= OmegaConf.select(cfg, other),
+        lambda key, cfg: f"{key} >= {other}={OmegaConf.select(cfg, other)}",
+    )
+
+
+def finite() -> Check:
+    return Check(lambda v, _: _number(v), lambda key, _: f"{key} to a finite number")
+
+
 def registered(names: Callable[[], list[str]]) -> Check:
     """A name of a component registry (looked up when checked, so late registrations count)."""
     return Check(lambda v, _: v in names(), lambda key, _: f"{key} to one of {', '.join(names())}")
@@ -96,6 +108,22 @@ def _env_ids() -> list[str]:
 def _vds(cfg: DictConfig) -> bool:
     """The curriculum trains a value ensemble (the ``curriculum.ensemble_*`` keys matter)."""
     return cfg.curriculum.method == "vds"
+
+
+def _method(*names: str) -> Callable[[DictConfig], bool]:
+    """The curriculum is one of ``names`` (its keys matter)."""
+    return lambda cfg: cfg.curriculum.method in names
+
+
+_GMM, _BOX, _KDE = _method("alp_gmm", "covar_gmm"), _method("alp_gmm", "covar_gmm", "riac"), _method("mega", "omega")
+_GAN, _OMEGA = _method("goal_gan"), _method("omega")
+
+
+def _above_key(other: str) -> Check:
+    return Check(
+        lambda v, cfg: _number(v) and v > OmegaConf.select(cfg, other),
+        lambda key, cfg: f"{key} > {other}={OmegaConf.select(cfg, other)}",
+    )
 
 
 #: every numeric and registry-choice field of the schemas, in the order a config is read
@@ -125,12 +153,48 @@ RULES: tuple[Rule, ...] = (
     Rule("algo.normalizer.clip_obs", positive(), "Baselines: 200.0"),
     Rule("algo.exploration.random_eps", within(0, 1, closed=True), "Baselines: 0.3"),
     Rule("algo.exploration.noise_eps", within(0, 1, closed=True), "Baselines: 0.2"),
-    Rule("curriculum.method", registered(_curricula), "or pick a preset: curriculum=uniform | vds | vds_light"),
+    Rule(
+        "curriculum.method",
+        registered(_curricula),
+        "or pick a preset: curriculum=uniform | vds | vds_light | alp_gmm | covar_gmm | riac | goal_gan | mega | omega",
+    ),
     Rule("curriculum.ensemble_size", at_least(2), "one member cannot disagree; paper: 3", when=_vds),
     Rule("curriculum.n_candidates", at_least(1), "paper: 1000", when=_vds),
     Rule("curriculum.ensemble_batch_size", at_least(1), "paper: 1000, vds_light: 256", when=_vds),
     Rule("curriculum.ensemble_n_batches", at_least(0), "paper: 100, vds_light: 40", when=_vds),
     Rule("curriculum.ensemble_lr", positive(), "paper: 1e-3", when=_vds),
+    Rule("curriculum.n_candidates", at_least(1), "mega: 500", when=_KDE),
+    Rule("curriculum.random_ratio", within(0, 1, closed=True), "ALP-GMM authors: 0.2", when=_BOX),
+    Rule("curriculum.bootstrap_episodes", at_least(0), "ALP-GMM authors: 250", when=_GMM),
+    Rule("curriculum.fit_every", at_least(1), "ALP-GMM authors: 250", when=_GMM),
+    Rule("curriculum.fit_window", at_least(2), "ALP-GMM authors: 250", when=_GMM),
+    Rule("curriculum.gmm_min_components", at_least(1), "ALP-GMM authors: 2", when=_GMM),
+    Rule(
+        "curriculum.gmm_max_components", at_least_key("curriculum.gmm_min_components"), "ALP-GMM authors: 10", when=_GMM
+    ),
+    Rule("curriculum.region_max_points", at_least(4), "RIAC: 200", when=_method("riac")),
+    Rule("curriculum.region_split_attempts", at_least(1), "RIAC: 50", when=_method("riac")),
+    Rule("curriculum.region_min_fraction", within(0, 0.5, closed=False), "RIAC: 1/6", when=_method("riac")),
+    Rule("curriculum.goid_low", within(0, 1, closed=True), "GoalGAN: 0.1", when=_GAN),
+    Rule("curriculum.goid_high", _above_key("curriculum.goid_low"), "GoalGAN: 0.9", when=_GAN),
+    Rule("curriculum.goid_high", within(0, 1, closed=True), "GoalGAN: 0.9", when=_GAN),
+    Rule("curriculum.gan_rollouts_per_goal", at_least(1), "GoalGAN: 2", when=_GAN),
+    Rule("curriculum.gan_p_old", within(0, 1, closed=True), "GoalGAN: 0.2", when=_GAN),
+    Rule("curriculum.gan_goal_noise", at_least(0), "default: 0.05", when=_GAN),
+    Rule("curriculum.gan_update_size", at_least(1), "default: 100", when=_GAN),
+    Rule("curriculum.gan_iterations", at_least(1), "default: 200", when=_GAN),
+    Rule("curriculum.gan_noise_dim", at_least(1), "GoalGAN: 4", when=_GAN),
+    Rule("curriculum.gan_hidden", at_least(1), "default: 256", when=_GAN),
+    Rule("curriculum.gan_lr", positive(), "default: 1e-3", when=_GAN),
+    Rule("curriculum.kde_bandwidth", positive(), "mrl: 0.1", when=_KDE),
+    Rule("curriculum.kde_refit_every", at_least(1), "default: 10 cycles", when=_KDE),
+    Rule("curriculum.kde_samples", at_least(2), "mrl: 10000", when=_KDE),
+    Rule("curriculum.cutoff_init", finite(), "mrl: -3", when=_KDE),
+    Rule("curriculum.cutoff_step", at_least(0), "mrl: 1", when=_KDE),
+    Rule("curriculum.cutoff_success_low", within(0, 1, closed=True), "mrl: 0.3", when=_KDE),
+    Rule("curriculum.cutoff_success_high", _above_key("curriculum.cutoff_success_low"), "mrl: 0.7", when=_KDE),
+    Rule("curriculum.omega_bias", finite(), "mrl: -3", when=_OMEGA),
+    Rule("curriculum.omega_dg_samples", at_least(2), "mrl: 1000", when=_OMEGA),
     Rule("trainer.n_epochs", at_least(1), "default: env.n_epochs"),
     Rule("trainer.n_cycles", at_least(1), "default: env.n_cycles"),
     Rule("trainer.n_test_rollouts", at_least(1), "default: 10"),

@@ -1,6 +1,8 @@
-"""Every registered env x curriculum x algorithm composes, validates and trains one tiny epoch.
+"""Registered envs, curricula and algorithms compose, validate and train one tiny epoch together.
 
-Parametrised over the registries, so a new entry is covered the moment it is registered.
+Parametrised over the registries, so a new entry is covered the moment it is registered: every
+env with the uniform and VDS curricula, and every curriculum on one env of each family (maze,
+Fetch, Hand reaching, Hand manipulation), each with every algorithm.
 """
 
 from __future__ import annotations
@@ -17,7 +19,10 @@ from vds_torchrl.trainers import Trainer
 
 # each algorithm's preset with relabelling on (the algo= yaml that selects it)
 ALGO_PRESET = {"ddpg": "ddpg_her"}
-CASES = [(env, curriculum, algo) for env in ENVS for curriculum in CURRICULA for algo in ALGORITHMS]
+FAMILY_ENVS = ("maze_a", "fetch_push", "hand_reach", "hand_manipulate_block_rotate_z")
+PAIRS = [(env, c) for env in ENVS for c in ("uniform", "vds")]
+PAIRS += [(env, c) for c in CURRICULA for env in FAMILY_ENVS if (env, c) not in PAIRS]
+CASES = [(env, curriculum, algo) for env, curriculum in PAIRS for algo in ALGORITHMS]
 SHRINK = ["env.max_episode_steps=5", "curriculum.n_candidates=8", "trainer.checkpoint_every=0"]
 
 

@@ -112,6 +112,20 @@ class DDPGAgent:
             q_mean=keep(losses["pred_value"].mean(), compiled),
         )
 
+    @torch.no_grad()
+    def value(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """``Q(s, pi(s, g), g)`` of the online critic at the deterministic action, ``[*batch]``.
+
+        The one view of the agent's value a curriculum gets (MEGA's cutoff, figures), so curricula
+        work on any backbone that provides it.
+        """
+        k = self.loss.keys
+        td = TensorDict({k.observation: observation, k.desired_goal: goal}, batch_size=observation.shape[:-1])
+        with self.autocast():
+            td = self.policy(td)  # normalises observation and goal, writes the action
+            td = self.critic(td)
+        return td.get(k.state_action_value).squeeze(-1).float()
+
     def update_normalizer(self, observation: torch.Tensor, goal: torch.Tensor) -> None:
         """Add a batch of observations and goals to the running normaliser statistics."""
         self.normalizer.module.update(observation, goal)

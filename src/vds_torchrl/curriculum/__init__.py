@@ -28,5 +28,9 @@ class CurriculumSpec:
 CURRICULA: Registry[CurriculumSpec] = Registry("curriculum", "curriculum.method")
 CURRICULA.register("uniform", CurriculumSpec(CurriculumConfig, "vds_torchrl.curriculum.base:make_uniform_curriculum"))
 CURRICULA.register("vds", CurriculumSpec(CurriculumConfig, "vds_torchrl.curriculum.vds:make_vds_curriculum"))
+for _name in ("alp_gmm", "covar_gmm", "riac", "goal_gan", "mega", "omega"):  # builder: make_<name>_curriculum
+    CURRICULA.register(
+        _name, CurriculumSpec(CurriculumConfig, f"vds_torchrl.curriculum.{_name}:make_{_name}_curriculum")
+    )
 
 __all__ = ["CURRICULA", "Curriculum", "CurriculumSpec", "UniformCurriculum"]

@@ -22,6 +22,9 @@ class Curriculum:
         """Return the training env with this curriculum's goal proposal attached."""
         return env
 
+    def observe(self, rollout) -> None:
+        """See the cycle's finished training episodes ``[num_envs, T]`` (before they are stored)."""
+
     def train_cycle(self, replay) -> dict[str, float]:
         """Learn from the replay buffer once per cycle; returns metrics to log."""
         return {}

@@ -235,6 +235,12 @@ class MazeEnv(EnvBase):
         self._generator.set_state(state["goals"])
         self._candidate_generator.set_state(state["candidates"])
 
+    def goal_space(self):
+        """The maze's extent for the box curricula; points in walls move to the nearest free cell."""
+        from vds_torchrl.envs.goal_space import MazeGoalSpace
+
+        return MazeGoalSpace(self.family)
+
     def sample_goal_candidates(self, n: int) -> torch.Tensor:
         """``[num_envs, n, 2]`` goals from the env's own goal distribution (for curricula)."""
         goals = self.family.sample_goals(self.num_envs * n, generator=self._candidate_generator)

@@ -214,6 +214,38 @@ class RoboticsGoalEnv(EnvBase):
                     sim._np_random = saved
         return torch.from_numpy(out.astype(np.float32)).reshape(*self.batch_size, n, -1).to(self.device)
 
+    def goal_space(self):
+        """The box of this env's goals for the box curricula (:mod:`vds_torchrl.envs.goal_space`).
+
+        Fetch: the env's target box (fixed dims such as the table height drop out; PickAndPlace
+        spans heights up to 0.45 above the table). Hand: the per-dim range of 2000 of the env's
+        own goals (drawn from a fixed stream, so the same box every run) plus a 5% margin;
+        quaternions renormalised.
+        """
+        from vds_torchrl.envs.goal_space import BoxGoalSpace
+
+        sim = self._sims[0]
+        if hasattr(sim, "initial_gripper_xpos") and hasattr(sim, "target_range"):
+            centre = np.asarray(sim.initial_gripper_xpos[:3], dtype=np.float64).copy()
+            low, high = centre - sim.target_range, centre + sim.target_range
+            if sim.has_object:
+                low, high = low + sim.target_offset, high + sim.target_offset
+                low[2] = high[2] = sim.height_offset
+                if sim.target_in_the_air:
+                    high[2] = sim.height_offset + 0.45
+            return BoxGoalSpace(torch.as_tensor(low), torch.as_tensor(high))
+        saved = sim._np_random
+        sim._np_random = np.random.default_rng(0)
+        try:
+            goals = np.stack([sim._sample_goal() for _ in range(2000)])
+        finally:
+            sim._np_random = saved
+        quaternion = slice(3, 7) if self.goal_dim == 7 else None
+        low, high = goals.min(0), goals.max(0)
+        # 5% margin: HandReach's goals have Gaussian tails that 2000 draws do not reach
+        margin = 0.05 * (high - low)
+        return BoxGoalSpace(torch.as_tensor(low - margin), torch.as_tensor(high + margin), quaternion)
+
     def simulator_goals(self) -> torch.Tensor:
         """``[*batch_size, goal_dim]``: the goal each simulator holds now (what its reward uses)."""
         goals = np.stack([sim.goal for sim in self._sims]).astype(np.float32)

@@ -98,6 +98,10 @@ class WorkerGoalEnv(ParallelEnv):
         """``[num_envs, n, goal_dim]``: each worker's own goal distribution at its current state."""
         return torch.stack(self._call("sample_goal_candidates", [((n,), {})] * self.num_workers)).to(self.device)
 
+    def goal_space(self):
+        """The workers' common goal box (asked of the first worker; every copy has the same)."""
+        return self._call("goal_space", [((), {})] * self.num_workers)[0]
+
     def simulator_goals(self) -> torch.Tensor:
         """``[num_envs, goal_dim]``: the goal each worker's simulator holds now."""
         return torch.stack(self._call("simulator_goals", [((), {})] * self.num_workers)).to(self.device)

@@ -90,6 +90,7 @@ class Trainer:
         t0 = time.perf_counter()
         rollout = self.collect()  # the collector runs without gradients
         progress.train_success.append(rollout.get(("next", self.keys.is_success))[:, -1].double().mean().item())
+        self.curriculum.observe(rollout)  # teachers learn from the finished episodes
         self.store(rollout)
         t1 = time.perf_counter()
         losses = self.update()

@@ -1,0 +1,14 @@
+# Covar-GMM (Moulin-Frier et al. 2014): GMM over (goal, time, return), Gaussians picked by the return/time covariance (SPEC section 7)
+defaults:
+  - /schema/curriculum/covar_gmm@_here_  # the typed schema: CurriculumConfig in src/vds_torchrl/config.py
+  - _self_
+
+name: covar_gmm  # label in run names, wandb groups and plots
+method: covar_gmm  # registry entry (src/vds_torchrl/curriculum/__init__.py)
+random_ratio: 0.2  # share of uniform goals from the goal box
+bootstrap_episodes: 250  # first episodes with uniform goals
+fit_every: 250  # episodes between GMM fits
+fit_window: 250  # most recent (goal, time, return) points a fit uses
+gmm_min_components: 2  # fewest Gaussians tried (best by AIC)
+gmm_max_components: 10  # most Gaussians tried
+absolute_lp: false  # rank Gaussians by |covariance| (true) or by covariance (false, progress only)
