@@ -70,3 +70,16 @@ def test_jobs_compose_with_the_papers_settings(experiment):
     # the experiment leaves the sizes to the groups, so debug=smoke still shrinks every run of the sweep
     smoke = compose_hydra([f"experiment={experiment}", "debug=smoke"])
     assert smoke.trainer.n_epochs == 1 and smoke.curriculum.ensemble_n_batches == 2 and smoke.algo.n_batches == 2
+
+
+def test_paper_baselines_sweeps_every_curriculum_on_the_mazes():
+    from vds_torchrl.curriculum import CURRICULA
+
+    jobs, cfg = sweep_jobs("paper_baselines")
+    assert {j["curriculum"] for j in jobs} == set(CURRICULA.names())  # every registered curriculum
+    assert sorted({j["env"] for j in jobs}) == MAZE
+    assert len(jobs) == len(MAZE) * len(CURRICULA.names()) * 3
+    for curriculum in ("alp_gmm", "mega"):  # each job composes with its group's published defaults
+        job = compose_hydra(["experiment=paper_baselines", "env=maze_b", f"curriculum={curriculum}"])
+        assert job.curriculum.method == curriculum and job.logger.group == f"paper_baselines-maze_b-{curriculum}"
+    assert compose_hydra(["experiment=paper_baselines", "curriculum=alp_gmm"]).curriculum.fit_every == 250

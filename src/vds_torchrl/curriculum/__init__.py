@@ -1,7 +1,9 @@
 """Goal curricula (``curriculum=`` config group) and their registry.
 
 An entry names the curriculum's config schema and its builder (as ``"module:function"``, loaded
-when a run is built): ``build(cfg, env=, agent=, replay=, gamma=, device=, keys=) -> Curriculum``.
+when a run is built): ``build(cfg, env=, agent=, replay=, gamma=, device=, keys=, autocast=) -> Curriculum``.
+Every curriculum shares one flat schema (``CurriculumConfig``: each key is commented with the
+methods that read it), so ``debug=smoke`` and sweeps can set keys whatever the method.
 Adding a curriculum = one module here, one yaml under ``conf/curriculum/``, one line below;
 a preset of an existing one (``vds_light``) is a yaml only.
 """
@@ -28,9 +30,17 @@ class CurriculumSpec:
 CURRICULA: Registry[CurriculumSpec] = Registry("curriculum", "curriculum.method")
 CURRICULA.register("uniform", CurriculumSpec(CurriculumConfig, "vds_torchrl.curriculum.base:make_uniform_curriculum"))
 CURRICULA.register("vds", CurriculumSpec(CurriculumConfig, "vds_torchrl.curriculum.vds:make_vds_curriculum"))
-for _name in ("alp_gmm", "covar_gmm", "riac", "goal_gan", "mega", "omega"):  # builder: make_<name>_curriculum
-    CURRICULA.register(
-        _name, CurriculumSpec(CurriculumConfig, f"vds_torchrl.curriculum.{_name}:make_{_name}_curriculum")
-    )
+CURRICULA.register(
+    "alp_gmm", CurriculumSpec(CurriculumConfig, "vds_torchrl.curriculum.alp_gmm:make_alp_gmm_curriculum")
+)
+CURRICULA.register(
+    "covar_gmm", CurriculumSpec(CurriculumConfig, "vds_torchrl.curriculum.covar_gmm:make_covar_gmm_curriculum")
+)
+CURRICULA.register("riac", CurriculumSpec(CurriculumConfig, "vds_torchrl.curriculum.riac:make_riac_curriculum"))
+CURRICULA.register(
+    "goal_gan", CurriculumSpec(CurriculumConfig, "vds_torchrl.curriculum.goal_gan:make_goal_gan_curriculum")
+)
+CURRICULA.register("mega", CurriculumSpec(CurriculumConfig, "vds_torchrl.curriculum.mega:make_mega_curriculum"))
+CURRICULA.register("omega", CurriculumSpec(CurriculumConfig, "vds_torchrl.curriculum.mega:make_omega_curriculum"))
 
 __all__ = ["CURRICULA", "Curriculum", "CurriculumSpec", "UniformCurriculum"]

@@ -10,8 +10,9 @@ covering ``[-1, 1]^2`` (pixel centres; goals inside wall cells are masked):
 (ii)  ``Q(s0, pi(s0, g), g)`` at the start state: the mean over the VDS value ensemble when
       the curriculum has one, otherwise the agent's critic;
 (iii) the goal distribution of the curriculum restricted to the grid goals,
-      ``p = f(std) / sum f(std)`` with the curriculum's own ``f`` (uniform for
-      ``curriculum=uniform``), with the last 50 training goals.
+      ``p = f(std) / sum f(std)`` with the curriculum's own ``f`` (VDS), the teacher's own
+      density (``goal_density``: GMMs, RIAC regions, GAN, KDE), uniform for
+      ``curriculum=uniform``, with the last 50 training goals.
 
 For the Fetch tasks (3-d goals), :func:`fetch_goal_maps` scores candidate goals drawn by the
 training env's own ``sample_goal_candidates`` at a fresh reset state by ``Q`` and by ``p``.
@@ -135,11 +136,14 @@ def goal_values(
     return td.get(keys.state_action_value).squeeze(-1), None, "critic Q (no value ensemble)"
 
 
-def goal_distribution(trainer, std: torch.Tensor | None, n: int, device=None) -> tuple[torch.Tensor, str]:
+def goal_distribution(
+    trainer, std: torch.Tensor | None, n: int, device=None, goals: torch.Tensor | None = None
+) -> tuple[torch.Tensor, str]:
     """``(p [n], label)``: the curriculum's sampling distribution restricted to ``n`` given goals.
 
     VDS: ``f(std) / sum f(std)`` with the curriculum's ``f`` (and its uniform fallback when
-    all weights vanish); any curriculum without an ensemble samples the env's own uniform goals.
+    all weights vanish); a curriculum with a ``goal_density(goals)`` (GMM density, RIAC regions,
+    GAN or KDE density) is normalised over ``goals``; any other samples the env's own uniform goals.
     """
     f = getattr(getattr(trainer.curriculum, "transform", None), "f", None)
     if std is not None and f is not None:
@@ -147,6 +151,12 @@ def goal_distribution(trainer, std: torch.Tensor | None, n: int, device=None) ->
 
         name = getattr(trainer.curriculum.transform, "disagreement", "f")
         return goal_probabilities(std, f), f"VDS: p ∝ f(std), f = {name}"
+    density = getattr(trainer.curriculum, "goal_density", None)
+    if density is not None and goals is not None:
+        d = density(goals).to(device=device, dtype=torch.float32).clamp_min(0)
+        total = d.sum()
+        if torch.isfinite(total) and total > 0:
+            return d / total, f"{trainer.curriculum.name}: its goal density"
     return torch.full((n,), 1.0 / n, device=device), f"{trainer.curriculum.name}: uniform goals"
 
 
@@ -228,7 +238,7 @@ def maze_goal_maps(trainer, grid: int = 41) -> MazeGoalMaps:
         success = policy_success(trainer, free_goals)
     start = family.start.to(torch.float32)  # observation = position, so s0 is the start position
     q, std, q_label = goal_values(trainer, start, free_goals)
-    p, p_label = goal_distribution(trainer, std, free_goals.shape[0], device=q.device)
+    p, p_label = goal_distribution(trainer, std, free_goals.shape[0], device=q.device, goals=free_goals)
 
     def scatter(values: torch.Tensor) -> np.ndarray:
         out = np.full((grid, grid), np.nan, dtype=np.float64)
@@ -297,7 +307,7 @@ def fetch_goal_maps(trainer, n: int = 1681) -> FetchGoalMaps:
         candidates = env.sample_goal_candidates(n)[0]  # [n, 3]
     observation = td.get(keys.observation)[0]
     q, std, q_label = goal_values(trainer, observation, candidates)
-    p, p_label = goal_distribution(trainer, std, n, device=q.device)
+    p, p_label = goal_distribution(trainer, std, n, device=q.device, goals=candidates)
     return FetchGoalMaps(
         env_id=getattr(env, "env_id", type(env).__name__),
         candidates=candidates.cpu().numpy(),
