@@ -42,7 +42,15 @@ def bench(session: nox.Session) -> None:
     """
     session.install("-e", ".[cpu,dev,bench]")
     quick = [] if "--full" in session.posargs else ["--quick"]
-    for script in ("throughput", "her_sampling", "vds_overhead", "maze_throughput", "env_step", "checkpoint"):
+    for script in (
+        "throughput",
+        "her_sampling",
+        "vds_overhead",
+        "curriculum_overhead",
+        "maze_throughput",
+        "env_step",
+        "checkpoint",
+    ):
         path = f"benchmarks/{script}.py"
         if os.path.exists(path):
             session.run("python", path, *quick, env={"RL_WARNINGS": "0"})

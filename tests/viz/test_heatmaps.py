@@ -171,6 +171,22 @@ def test_uniform_curriculum(tmp_path):
     assert GoalFigures(every=1, grid=9).render(trainer) == [tmp_path / "figures" / "goal_space_epoch0001.png"]
 
 
+@pytest.mark.parametrize("curriculum", ["alp_gmm", "riac", "goal_gan", "mega"])
+def test_third_panel_is_the_curriculums_own_density(tmp_path, curriculum):
+    """A teacher's figure shows its goal density (normalised over the free grid goals), not uniform goals."""
+    shrink = ["curriculum.fit_every=2", "curriculum.bootstrap_episodes=2", "curriculum.region_max_points=4"]
+    cfg = compose([*TINY, "env=maze_a", f"curriculum={curriculum}", "trainer.n_epochs=2", *shrink])
+    trainer = Trainer(cfg, tmp_path, callbacks=[])
+    trainer.train()
+    maps = maze_goal_maps(trainer, grid=9)
+    assert "its goal density" in maps.distribution_label
+    np.testing.assert_allclose(maps.probability[maps.free].sum(), 1.0, rtol=1e-5)
+    goals = torch.as_tensor(maps.goals[maps.free], dtype=torch.float32)
+    density = trainer.curriculum.goal_density(goals).numpy()
+    np.testing.assert_allclose(maps.probability[maps.free], density / density.sum(), rtol=1e-4, atol=1e-7)
+    assert render_goal_figures(trainer, tmp_path / "figs", 2, grid=9)[0].is_file()
+
+
 @pytest.mark.parametrize("env", ["maze_a", "fetch_reach"])  # fetch: the figure resets the training env
 def test_rendering_does_not_change_training(tmp_path, env):
     """Figures every epoch leave the run's metrics and goal streams exactly as without them."""

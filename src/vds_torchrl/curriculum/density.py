@@ -29,8 +29,11 @@ def gaussian_kde_log_density(points: torch.Tensor, queries: torch.Tensor, bandwi
     for q in queries.split(chunk):
         # the direct difference, not the |x|^2 + |y|^2 - 2xy matmul trick: at h = 0.1 its rounding
         # error is multiplied by 1 / (2 h^2) = 50
-        sq = torch.cdist(q, points, compute_mode="donot_use_mm_for_euclid_dist").square()
-        out.append(torch.logsumexp(sq * (-0.5 / h**2), dim=1))
+        log_k = torch.cdist(q, points, compute_mode="donot_use_mm_for_euclid_dist").square_().mul_(-0.5 / h**2)
+        top = log_k.amax(1, keepdim=True)
+        # logsumexp by hand: terms below e^-80 of the largest add < N e^-80 (relative), and clamping them
+        # keeps exp out of the denormal range, where it is ~10x slower on x86 (4.7x for the whole call)
+        out.append(log_k.sub_(top).clamp_min_(-80.0).exp_().sum(1).log_() + top.squeeze(1))
     if not out:
         return queries.new_zeros(0)
     return torch.cat(out) + log_norm
