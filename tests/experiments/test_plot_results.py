@@ -208,3 +208,13 @@ def test_smoothing_is_a_trailing_mean_per_run(sweep):
     assert float(rows["VDS+HER"]["final_success"]) == pytest.approx(0.875)
     assert "trailing mean over 2" in (sweep / "plots" / "summary.md").read_text()
     assert pr.main([str(sweep), "--smooth", "0"]) == 2
+
+
+def test_every_curriculum_has_a_name_and_its_own_colour():
+    from vds_torchrl.curriculum import CURRICULA
+    from vds_torchrl.viz.plot_results import METHOD_COLORS, METHOD_ORDER, method_name
+
+    names = [method_name(c, True) for c in [*CURRICULA.names(), "vds_light"]]
+    assert all("_" not in n for n in names), names  # paper names, not config names
+    assert set(names) <= set(METHOD_ORDER) and set(names) <= set(METHOD_COLORS)
+    assert len(set(METHOD_COLORS.values())) == len(METHOD_COLORS)  # no two methods share a colour

@@ -79,7 +79,20 @@ __all__ = [
     "write_tables",
 ]
 
-METHOD_COLORS = {"VDS+HER": "tab:red", "HER": "tab:blue", "VDS": "tab:orange", "DDPG": "tab:green"}
+# one colour per method, the same in every figure (the curriculum zoo included)
+METHOD_COLORS = {
+    "VDS+HER": "tab:red",
+    "VDS-light+HER": "tab:pink",
+    "HER": "tab:blue",
+    "VDS": "tab:orange",
+    "DDPG": "tab:green",
+    "ALP-GMM+HER": "tab:purple",
+    "Covar-GMM+HER": "tab:brown",
+    "RIAC+HER": "tab:olive",
+    "GoalGAN+HER": "tab:cyan",
+    "MEGA+HER": "tab:gray",
+    "OMEGA+HER": "black",
+}
 
 
 # ---------------------------------------------------------------------------- outputs

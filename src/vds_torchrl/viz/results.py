@@ -30,8 +30,32 @@ import numpy as np
 from vds_torchrl.envs.registry import ENVS
 
 # paper names of the methods: (curriculum, HER enabled) -> label
-METHOD_NAMES = {("vds", True): "VDS+HER", ("uniform", True): "HER", ("vds", False): "VDS", ("uniform", False): "DDPG"}
-METHOD_ORDER = ("VDS+HER", "HER", "VDS", "DDPG")
+METHOD_NAMES = {
+    ("vds", True): "VDS+HER",
+    ("uniform", True): "HER",
+    ("vds", False): "VDS",
+    ("uniform", False): "DDPG",
+    ("vds_light", True): "VDS-light+HER",
+    ("alp_gmm", True): "ALP-GMM+HER",
+    ("covar_gmm", True): "Covar-GMM+HER",
+    ("riac", True): "RIAC+HER",
+    ("goal_gan", True): "GoalGAN+HER",
+    ("mega", True): "MEGA+HER",
+    ("omega", True): "OMEGA+HER",
+}
+METHOD_ORDER = (
+    "VDS+HER",
+    "VDS-light+HER",
+    "HER",
+    "ALP-GMM+HER",
+    "Covar-GMM+HER",
+    "RIAC+HER",
+    "GoalGAN+HER",
+    "MEGA+HER",
+    "OMEGA+HER",
+    "VDS",
+    "DDPG",
+)
 # overrides that never define a line: the panel, the seed, the method's own parts and bookkeeping
 IGNORED_OVERRIDES = {
     "seed",
