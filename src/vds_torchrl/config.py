@@ -109,6 +109,27 @@ class AlgoConfig:
 
 
 @dataclass
+class TD3Config(AlgoConfig):
+    """``algo=td3_her | td3``: Fujimoto et al.'s TD3 on the DDPG schema (SPEC section 8)."""
+
+    name: str = "td3"  # algorithm registry entry
+    policy_noise: float = 0.2  # target policy smoothing: noise std on pi'(s') as a fraction of max_u
+    noise_clip: float = 0.5  # clip of that noise as a fraction of max_u
+    policy_delay: int = 2  # one actor step every policy_delay critic steps (updates)
+
+
+@dataclass
+class SACConfig(AlgoConfig):
+    """``algo=sac_her | sac``: torchrl's SAC (twin Q, learned temperature) on the DDPG schema (SPEC section 8)."""
+
+    name: str = "sac"  # algorithm registry entry
+    alpha_init: float = 1.0  # initial entropy temperature alpha (torchrl's default)
+    fixed_alpha: bool = False  # true: keep alpha = alpha_init; false: learn it towards target_entropy
+    target_entropy: float | None = None  # entropy the temperature tunes towards; None: torchrl's auto, -action_dim
+    lr_alpha: float = 1e-3  # Adam learning rate of log(alpha)
+
+
+@dataclass
 class CurriculumConfig:
     name: str = MISSING  # label in run names, wandb groups and plots (the preset's name, e.g. vds_light)
     method: str = MISSING  # curriculum: a key of the curriculum registry (vds_torchrl.curriculum.CURRICULA)
@@ -195,7 +216,7 @@ class VizConfig:
 @dataclass
 class Config:
     env: EnvConfig = MISSING  # env=<task> (conf/env/)
-    algo: AlgoConfig = MISSING  # algo=ddpg_her | ddpg (conf/algo/)
+    algo: AlgoConfig = MISSING  # algo=ddpg_her | ddpg | td3_her | td3 | sac_her | sac (conf/algo/)
     curriculum: CurriculumConfig = MISSING  # curriculum=uniform | vds | vds_light | alp_gmm | ... (conf/curriculum/)
     logger: LoggerConfig = MISSING  # logger=csv | wandb | none (conf/logger/)
     trainer: TrainerConfig = MISSING  # the epoch/cycle schedule (conf/trainer/)

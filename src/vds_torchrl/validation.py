@@ -8,6 +8,7 @@ failure is always the one line ``<key>=<value>: set <rule> (<hint>)``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -93,6 +94,19 @@ def _algorithms() -> list[str]:
     return ALGORITHMS.names()
 
 
+def _algo_schema_fits() -> Check:
+    """``algo.*`` has every field of the named algorithm's schema (``algo.name=td3`` on the DDPG preset has not)."""
+
+    def ok(name: Any, cfg: DictConfig) -> bool:
+        from vds_torchrl.algorithms import ALGORITHMS
+
+        if name not in ALGORITHMS.names():
+            return True  # the registry rule reports it
+        return {f.name for f in dataclasses.fields(ALGORITHMS[name].schema)} <= set(cfg.algo.keys())
+
+    return Check(ok, lambda key, cfg: f"algo=<a preset of {OmegaConf.select(cfg, key)}> instead of {key}")
+
+
 def _curricula() -> list[str]:
     from vds_torchrl.curriculum import CURRICULA
 
@@ -119,6 +133,14 @@ _GMM, _BOX, _KDE = _method("alp_gmm", "covar_gmm"), _method("alp_gmm", "covar_gm
 _GAN, _OMEGA = _method("goal_gan"), _method("omega")
 
 
+def _algo(*names: str) -> Callable[[DictConfig], bool]:
+    """The algorithm is one of ``names`` (its own ``algo.*`` keys matter)."""
+    return lambda cfg: cfg.algo.name in names
+
+
+_TD3, _SAC = _algo("td3"), _algo("sac")
+
+
 def _above_key(other: str) -> Check:
     return Check(
         lambda v, cfg: _number(v) and v > OmegaConf.select(cfg, other),
@@ -135,6 +157,7 @@ RULES: tuple[Rule, ...] = (
     Rule("env.n_cycles", at_least(1), "Baselines: 50, 10 for FetchReach and the mazes"),
     Rule("env.n_epochs", at_least(1), "the task's default: 50, 5 for FetchReach"),
     Rule("algo.name", registered(_algorithms), "default: ddpg"),
+    Rule("algo.name", _algo_schema_fits(), "e.g. algo=td3_her: algo.* lacks the algorithm's own keys"),
     Rule("algo.hidden", at_least(1), "Baselines: 256"),
     Rule("algo.layers", at_least(1), "Baselines: 3"),
     Rule("algo.lr_actor", positive(), "Baselines: 1e-3"),
@@ -153,6 +176,12 @@ RULES: tuple[Rule, ...] = (
     Rule("algo.normalizer.clip_obs", positive(), "Baselines: 200.0"),
     Rule("algo.exploration.random_eps", within(0, 1, closed=True), "Baselines: 0.3"),
     Rule("algo.exploration.noise_eps", within(0, 1, closed=True), "Baselines: 0.2"),
+    Rule("algo.policy_noise", at_least(0), "Fujimoto: 0.2", when=_TD3),
+    Rule("algo.noise_clip", at_least(0), "Fujimoto: 0.5", when=_TD3),
+    Rule("algo.policy_delay", at_least(1), "Fujimoto: 2", when=_TD3),
+    Rule("algo.alpha_init", positive(), "torchrl: 1.0", when=_SAC),
+    Rule("algo.target_entropy", optional(finite()), "null: -action_dim", when=_SAC),
+    Rule("algo.lr_alpha", positive(), "default: 1e-3", when=_SAC),
     Rule(
         "curriculum.method",
         registered(_curricula),

@@ -23,6 +23,8 @@ from vds_torchrl.config import (
     Disagreement,
     EnvConfig,
     HERConfig,
+    SACConfig,
+    TD3Config,
     TrainerConfig,
     VizConfig,
     compose_config,
@@ -134,7 +136,14 @@ BAD = [
     (["env.n_epochs=0"], "env.n_epochs"),
     (["env.id=FetchFoo-v1"], "env.id"),
     (["seed=-1"], "seed"),
-    (["algo.name=td3"], "algo.name"),
+    (["algo.name=ppo"], "algo.name"),
+    (["algo.name=td3"], "algo.name"),  # a registered name on the DDPG preset: TD3's keys are missing
+    (["algo=td3_her", "algo.policy_noise=-0.1"], "algo.policy_noise"),
+    (["algo=td3_her", "algo.noise_clip=-1"], "algo.noise_clip"),
+    (["algo=td3_her", "algo.policy_delay=0"], "algo.policy_delay"),
+    (["algo=sac_her", "algo.alpha_init=0"], "algo.alpha_init"),
+    (["algo=sac_her", "algo.target_entropy=nan"], "algo.target_entropy"),
+    (["algo=sac_her", "algo.lr_alpha=0"], "algo.lr_alpha"),
     (["algo.hidden=0"], "algo.hidden"),
     (["algo.layers=0"], "algo.layers"),
     (["algo.lr_actor=0"], "algo.lr_actor"),
@@ -189,7 +198,8 @@ def test_validate_config_messages():
     assert message(["algo.polyak=1.5"]) == "algo.polyak=1.5: set 0 < algo.polyak < 1 (Baselines: 0.95)"
     assert message(["trainer.n_epochs=0"]).startswith("trainer.n_epochs=0: set trainer.n_epochs >= 1")
     assert "algo.buffer_size=10000" in message(["debug=smoke", "algo.batch_size=20000"])
-    assert "one of ddpg" in message(["algo.name=td3"])
+    assert "one of ddpg" in message(["algo.name=ppo"])
+    assert "algo=<a preset of td3>" in message(["algo.name=td3"])
 
 
 def test_ensemble_rules_only_apply_to_vds():
@@ -260,7 +270,8 @@ def test_device_enum_is_resolvable():
 
 def test_schema_fields_and_conf_defaults_are_commented():
     source = Path(sys.modules[Config.__module__].__file__).read_text().splitlines()
-    for schema in (Config, EnvConfig, AlgoConfig, HERConfig, CurriculumConfig, TrainerConfig, VizConfig):
+    schemas = (Config, EnvConfig, AlgoConfig, TD3Config, SACConfig, HERConfig, CurriculumConfig, TrainerConfig)
+    for schema in (*schemas, VizConfig):
         for f in dataclasses.fields(schema):
             lines = [line for line in source if line.startswith(f"    {f.name}: ")]
             assert lines and all("#" in line for line in lines), f"{schema.__name__}.{f.name} has no comment"

@@ -2,7 +2,8 @@
 
 Parametrised over the registries, so a new entry is covered the moment it is registered: every
 env with the uniform and VDS curricula, and every curriculum on one env of each family (maze,
-Fetch, Hand reaching, Hand manipulation), each with every algorithm.
+Fetch, Hand reaching, Hand manipulation), with DDPG; every other algorithm on one env of each
+family with uniform and VDS, and with every curriculum on maze_a.
 """
 
 from __future__ import annotations
@@ -18,11 +19,17 @@ from vds_torchrl.envs.registry import ENVS
 from vds_torchrl.trainers import Trainer
 
 # each algorithm's preset with relabelling on (the algo= yaml that selects it)
-ALGO_PRESET = {"ddpg": "ddpg_her"}
+ALGO_PRESET = {"ddpg": "ddpg_her", "td3": "td3_her", "sac": "sac_her"}
 FAMILY_ENVS = ("maze_a", "fetch_push", "hand_reach", "hand_manipulate_block_rotate_z")
 PAIRS = [(env, c) for env in ENVS for c in ("uniform", "vds")]
 PAIRS += [(env, c) for c in CURRICULA for env in FAMILY_ENVS if (env, c) not in PAIRS]
-CASES = [(env, curriculum, algo) for env, curriculum in PAIRS for algo in ALGORITHMS]
+# DDPG on the whole matrix; the other backbones (same envs, replay and curricula code) on one
+# env of each family with uniform and VDS, and every curriculum on maze_a, to keep the suite fast
+OTHER_PAIRS = [(env, c) for env in FAMILY_ENVS for c in ("uniform", "vds")]
+OTHER_PAIRS += [("maze_a", c) for c in CURRICULA if ("maze_a", c) not in OTHER_PAIRS]
+CASES = [
+    (env, curriculum, algo) for algo in ALGORITHMS for env, curriculum in (PAIRS if algo == "ddpg" else OTHER_PAIRS)
+]
 SHRINK = ["env.max_episode_steps=5", "curriculum.n_candidates=8", "trainer.checkpoint_every=0"]
 
 

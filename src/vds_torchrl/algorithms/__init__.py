@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from vds_torchrl.config import AlgoConfig
+from vds_torchrl.config import AlgoConfig, SACConfig, TD3Config
 from vds_torchrl.registry import Registry, load_object
 
 
@@ -26,5 +26,7 @@ class AlgorithmSpec:
 
 ALGORITHMS: Registry[AlgorithmSpec] = Registry("algorithm", "algo.name")
 ALGORITHMS.register("ddpg", AlgorithmSpec(schema=AlgoConfig, agent="vds_torchrl.algorithms.ddpg:DDPGAgent"))
+ALGORITHMS.register("td3", AlgorithmSpec(schema=TD3Config, agent="vds_torchrl.algorithms.td3:TD3Agent"))
+ALGORITHMS.register("sac", AlgorithmSpec(schema=SACConfig, agent="vds_torchrl.algorithms.sac:SACAgent"))
 
 __all__ = ["ALGORITHMS", "AlgorithmSpec"]

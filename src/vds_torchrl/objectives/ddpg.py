@@ -6,25 +6,9 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torchrl.objectives import DDPGLoss
-from torchrl.objectives.value import TD0Estimator
 
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
-
-
-class ClippedTD0Estimator(TD0Estimator):
-    """TD(0) target ``r + gamma * Q'(s', pi'(s'))`` clipped to ``clip_range``.
-
-    With rewards in {-1, 0} the true return lies in ``[-1/(1-gamma), 0]``; clipping the
-    target there is Baselines HER's ``clip_return``.
-    """
-
-    def __init__(self, *, clip_range: tuple[float, float], **kwargs) -> None:
-        super().__init__(**kwargs)
-        self.clip_range = (float(clip_range[0]), float(clip_range[1]))
-
-    def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):
-        target = super().value_estimate(tensordict, target_params=target_params, next_value=next_value, **kwargs)
-        return target.clamp(*self.clip_range)
+from vds_torchrl.objectives.targets import ClippedTD0Estimator, return_range
 
 
 class HERDDPGLoss(DDPGLoss):
@@ -51,9 +35,7 @@ class HERDDPGLoss(DDPGLoss):
         self.action_l2 = action_l2
         self.max_action = max_action
         self.gamma_value = gamma
-        lo = -1.0 / (1.0 - gamma) if clip_return else -float("inf")
-        hi = 0.0 if clip_return else float("inf")
-        self.clip_range = (lo, hi)
+        self.clip_range = return_range(gamma, clip_return)
         self.make_value_estimator()
         self.set_keys(
             reward=keys.reward, done=keys.done, terminated=keys.terminated, state_action_value=keys.state_action_value

@@ -1,0 +1,170 @@
+"""The TD3 agent (Fujimoto et al. 2018) with the normaliser, replay and schedule of Baselines HER."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictSequential
+from torchrl.envs import EnvBase
+from torchrl.objectives import SoftUpdate
+
+from vds_torchrl.envs.specs import GoalEnvDims
+from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+from vds_torchrl.modules.compile import CompiledOrEager, keep
+from vds_torchrl.modules.exploration import EpsilonGaussianExploration
+from vds_torchrl.modules.networks import make_actor, make_normalizer_module, make_policy
+from vds_torchrl.modules.precision import FP32, Autocast
+from vds_torchrl.modules.twin import TwinQMin, make_twin_critics
+from vds_torchrl.objectives.td3 import HERTD3Loss
+
+
+class TD3Agent:
+    """TD3 on HER batches (SPEC section 8): every :meth:`update` is a twin-critic step, every
+    ``policy_delay``-th one (the 1st, the ``1 + policy_delay``-th, ...) also an actor step.
+
+    The target actor and critics are moved by ``target_updater`` (torchrl's ``SoftUpdate``,
+    ``polyak``), which the loop steps once per cycle as for DDPG. ``policy`` normalises and acts
+    deterministically; ``explore_policy`` adds Baselines' exploration. ``critic`` and
+    :meth:`value` give the minimum of the twin online critics.
+    """
+
+    def __init__(
+        self,
+        normalizer,
+        actor,
+        exploration,
+        loss: HERTD3Loss,
+        lr_actor: float,
+        lr_critic: float,
+        polyak: float,
+        policy_delay: int = 2,
+        autocast: Autocast = FP32,
+        compile: bool = False,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        self.autocast = autocast  # precision of the networks in update() (trainer.precision)
+        self.normalizer, self.actor, self.loss = normalizer, actor, loss
+        self.critic = TwinQMin(loss, loss.keys)
+        self.policy = make_policy(normalizer, actor)
+        self.explore_policy = TensorDictSequential(self.policy, exploration)
+        self.actor_optim = torch.optim.Adam(loss.actor_network_params.values(True, True), lr=lr_actor, fused=True)
+        self.critic_optim = torch.optim.Adam(loss.qvalue_network_params.values(True, True), lr=lr_critic, fused=True)
+        self.target_updater = SoftUpdate(loss, eps=polyak)
+        self.policy_delay = int(policy_delay)
+        self.updates = 0  # update() calls so far (checkpointed: the actor's turn survives a resume)
+        self._last_loss_actor = torch.zeros((), device=device)
+        device = torch.device(device)
+        self._critic_losses = CompiledOrEager(self._critic_forward, compile, device, "TD3 critic update")
+        self._losses = CompiledOrEager(self._loss_forward, compile, device, "TD3 update")
+
+    @classmethod
+    def from_config(
+        cls,
+        algo,
+        env: EnvBase,
+        gamma: float,
+        device: torch.device,
+        keys: GoalKeys = DEFAULT_KEYS,
+        autocast: Autocast = FP32,
+        compile: bool = False,
+    ):
+        """Build from ``cfg.algo`` (a ``TD3Config``) with the sizes of ``env``'s specs."""
+        dims = GoalEnvDims.from_env(env, keys)
+        obs, goal, act, max_u = dims.observation, dims.goal, dims.action, dims.max_action
+        n = algo.normalizer
+        normalizer = make_normalizer_module(obs, goal, n.eps, n.clip, n.clip_obs, keys).to(device)
+        actor = make_actor(obs, goal, act, max_u, algo.hidden, algo.layers, keys).to(device)
+        critics = [c.to(device) for c in make_twin_critics(obs, goal, act, max_u, algo.hidden, algo.layers, keys)]
+        exploration = EpsilonGaussianExploration(max_u, algo.exploration.noise_eps, algo.exploration.random_eps, keys)
+        loss = HERTD3Loss(
+            actor,
+            critics,
+            gamma=gamma,
+            max_action=max_u,
+            policy_noise=algo.policy_noise * max_u,  # Fujimoto's noise scales with the action bound
+            noise_clip=algo.noise_clip * max_u,
+            action_l2=algo.action_l2,
+            clip_return=algo.clip_return,
+            keys=keys,
+        )
+        return cls(
+            normalizer,
+            actor,
+            exploration,
+            loss,
+            algo.lr_actor,
+            algo.lr_critic,
+            algo.polyak,
+            algo.policy_delay,
+            autocast,
+            compile=compile,
+            device=device,
+        )
+
+    def _loss_forward(self, batch: TensorDictBase) -> TensorDictBase:
+        with self.autocast():  # bf16 matrix products when trainer.precision asks; the losses come out fp32
+            return self.loss(batch)
+
+    def _critic_forward(self, batch: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        with self.autocast():
+            loss_value, metadata = self.loss.value_loss(batch)
+        return loss_value, metadata["pred_value"]
+
+    def update(self, batch: TensorDictBase) -> TensorDictBase:
+        """One critic step on a replay batch, with an actor step on every ``policy_delay``-th call."""
+        self.normalizer(batch)  # fp32, outside autocast
+        self.normalizer(batch.get("next"))
+        actor_turn = self.updates % self.policy_delay == 0
+        self.updates += 1
+        self.critic_optim.zero_grad(set_to_none=True)
+        if actor_turn:
+            losses = self._losses(batch)  # compiled when trainer.compile=true
+            compiled = self._losses.is_compiled
+            loss_value, pred_value = losses["loss_qvalue"], losses["pred_value"]
+            self.actor_optim.zero_grad(set_to_none=True)
+            # disjoint parameter sets: the critics are detached in the actor loss
+            (loss_value + losses["loss_actor"]).backward()
+            self.actor_optim.step()
+            self._last_loss_actor = keep(losses["loss_actor"], compiled)
+        else:
+            loss_value, pred_value = self._critic_losses(batch)
+            compiled = self._critic_losses.is_compiled
+            loss_value.backward()
+        self.critic_optim.step()
+        return TensorDict(
+            loss_critic=keep(loss_value, compiled),
+            loss_actor=self._last_loss_actor,  # the last actor step's loss
+            q_mean=keep(pred_value.mean(), compiled),  # both critics at the replayed actions
+        )
+
+    @torch.no_grad()
+    def value(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """``min_i Q_i(s, pi(s, g), g)`` of the twin online critics at the deterministic action, ``[*batch]``."""
+        k = self.loss.keys
+        td = TensorDict({k.observation: observation, k.desired_goal: goal}, batch_size=observation.shape[:-1])
+        with self.autocast():
+            td = self.critic(self.policy(td))  # the policy normalises observation and goal, writes the action
+        return td.get(k.state_action_value).squeeze(-1).float()
+
+    def update_normalizer(self, observation: torch.Tensor, goal: torch.Tensor) -> None:
+        """Add a batch of observations and goals to the running normaliser statistics."""
+        self.normalizer.module.update(observation, goal)
+
+    def state_dict(self) -> dict:
+        """Networks, targets, normaliser, optimisers and the update count (DDPG's layout plus ``td3``)."""
+        return {
+            "loss": self.loss.state_dict(),  # actor, twin critics and their target copies
+            "normalizer": self.normalizer.state_dict(),
+            "actor_optim": self.actor_optim.state_dict(),
+            "critic_optim": self.critic_optim.state_dict(),
+            "td3": {"updates": torch.tensor(self.updates), "last_loss_actor": self._last_loss_actor.clone()},
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """In-place copies: the optimisers and the target updater keep pointing at the same tensors."""
+        self.loss.load_state_dict(state["loss"])
+        self.normalizer.load_state_dict(state["normalizer"])
+        self.actor_optim.load_state_dict(state["actor_optim"])
+        self.critic_optim.load_state_dict(state["critic_optim"])
+        self.updates = int(state["td3"]["updates"])
+        self._last_loss_actor = state["td3"]["last_loss_actor"].to(self._last_loss_actor.device)
