@@ -268,3 +268,19 @@ def test_run_resumes_exactly_mid_epoch(tmp_path, algo):
     resumed.resume_from(tmp_path / "run")  # ... and continue from the checkpoint alone
     assert _no_time(resumed.train()) == expected
     resumed.close()
+
+
+@pytest.mark.parametrize("algo", ["td3_her", "sac_her"])
+def test_checkpoint_config_keeps_the_algorithms_own_fields(tmp_path, algo):
+    """vds-train resume= and vds-eval read the saved config through its algorithm's schema."""
+    from vds_torchrl.config import compose_config
+    from vds_torchrl.trainers import Trainer
+    from vds_torchrl.trainers.checkpoint import checkpoint_config, load_checkpoint
+
+    cfg = compose_config(["debug=smoke", "logger=none", "algo.hidden=16", "env=maze_a", f"algo={algo}"])
+    trainer = Trainer(cfg, tmp_path, callbacks=[])
+    trainer.train()
+    trainer.save_checkpoint()
+    restored = checkpoint_config(load_checkpoint(tmp_path / "checkpoint.pt"), tmp_path)
+    assert restored.algo == cfg.algo
+    trainer.close()

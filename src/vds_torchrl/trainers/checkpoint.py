@@ -85,11 +85,17 @@ def checkpoint_config(state: dict[str, Any], path: str | Path):
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
+    from vds_torchrl.algorithms import ALGORITHMS
     from vds_torchrl.config import Config
 
     try:
         saved = upgrade_config(OmegaConf.to_container(OmegaConf.create(state["config"])))
-        return OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.create(saved))
+        schema = OmegaConf.structured(Config)
+        # the saved algorithm's own schema (TD3/SAC add fields to the base AlgoConfig)
+        algo_name = (saved.get("algo") or {}).get("name", "ddpg")
+        if algo_name in ALGORITHMS:
+            schema.algo = OmegaConf.structured(ALGORITHMS[algo_name].schema)
+        return OmegaConf.merge(schema, OmegaConf.create(saved))
     except (OmegaConfBaseException, KeyError) as err:
         first = str(err).splitlines()[0][:160] if str(err) else type(err).__name__
         raise CheckpointError(
