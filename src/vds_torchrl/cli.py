@@ -53,7 +53,7 @@ def train(cfg: DictConfig) -> float:
             # continue the original run in its own folder with its own config
             checkpoint = resolve_checkpoint(cfg.resume)
             run_dir = checkpoint.parent
-            cfg = checkpoint_config(load_checkpoint(checkpoint), checkpoint)
+            cfg = with_resume_overrides(checkpoint_config(load_checkpoint(checkpoint), checkpoint), cfg)
         trainer = Trainer(cfg, run_dir, callbacks=run_callbacks(cfg))
         if checkpoint is not None:
             trainer.resume_from(checkpoint)
@@ -69,9 +69,43 @@ def train(cfg: DictConfig) -> float:
         sys.exit(3)
     finally:
         trainer.close()
-    final = history[-1]["eval/success_rate"] if history else float("nan")
+    if not history:
+        print(
+            f"vds-train: nothing left to train: the run has done its {trainer.n_epochs} epochs "
+            f"(resume with trainer.n_epochs=<more> to extend it); metrics in {run_dir / 'metrics.jsonl'}",
+            flush=True,
+        )
+        return float("nan")
+    final = history[-1]["eval/success_rate"]
     print(f"vds-train: done, final eval/success_rate {final:.3f}; metrics in {run_dir / 'metrics.jsonl'}", flush=True)
     return final
+
+
+#: what a ``resume=<run>`` may change: the run's length and its side jobs, never what it learns
+RESUMABLE_KEYS = ("trainer.n_epochs", "trainer.progress_bar", "trainer.checkpoint_every", "trainer.num_threads")
+RESUMABLE_PREFIXES = ("viz", "logger", "hydra")  # their groups (logger=wandb) and keys (viz.every=5)
+
+
+def with_resume_overrides(saved: DictConfig, composed: DictConfig) -> DictConfig:
+    """The checkpoint's config with the command line's run-length and side-job overrides applied.
+
+    Any other override would change the run half-way (or be silently ignored), so it fails in one
+    line naming the keys that may change.
+    """
+    from omegaconf import OmegaConf
+
+    for override in HydraConfig.get().overrides.task:
+        key = override.split("=", 1)[0].lstrip("+~")
+        if key == "resume":
+            continue
+        if key not in RESUMABLE_KEYS and not key.startswith(RESUMABLE_PREFIXES):
+            fail(
+                f"{key}: a resumed run keeps its own config; start a new run to change it "
+                f"(resume=<run> accepts {', '.join(RESUMABLE_KEYS)}, viz.*, logger.*)"
+            )
+        if not key.startswith("hydra"):
+            OmegaConf.update(saved, key, OmegaConf.select(composed, key), merge=False)
+    return saved
 
 
 def main() -> None:

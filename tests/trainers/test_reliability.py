@@ -352,3 +352,21 @@ def test_resume_continues_the_same_wandb_run(compose, tiny, tmp_path):
     folders = sorted(p.name for p in tmp_path.rglob("offline-run-*") if p.is_dir())
     pattern = re.compile(rf"offline-run-\d{{8}}_\d{{6}}-{run_id}(-\d+)?")
     assert len(folders) == 2 and all(pattern.fullmatch(name) for name in folders), folders
+
+
+def test_resume_extends_a_finished_run_and_refuses_other_changes(tmp_path):
+    """``resume=<run> trainer.n_epochs=<more>`` extends a run; changing what it learns fails in one line."""
+    run_dir, env = tmp_path / "run", {**os.environ, "RL_WARNINGS": "0"}
+    base = ["debug=smoke", "logger=none", "algo.hidden=16", "env=maze_a", f"hydra.run.dir={run_dir}"]
+    assert subprocess.run(cli(*base), env=env, capture_output=True, timeout=300).returncode == 0
+    again = [f"resume={run_dir}", f"hydra.run.dir={tmp_path / 'log'}"]
+    done = subprocess.run(cli(*again), env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and "nothing left to train" in done.stdout and "trainer.n_epochs" in done.stdout
+    longer = subprocess.run(cli(*again, "trainer.n_epochs=2"), env=env, capture_output=True, text=True, timeout=300)
+    assert longer.returncode == 0, longer.stderr[-2000:]
+    assert [m["epoch"] for m in read_metrics(run_dir)] == [1, 2]
+    changed = subprocess.run(cli(*again, "algo.lr_actor=0.5"), env=env, capture_output=True, text=True, timeout=300)
+    assert changed.returncode == 2 and "Traceback" not in changed.stderr
+    lines = [line for line in changed.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "algo.lr_actor" in lines[0] and "start a new run" in lines[0]
+    assert [m["epoch"] for m in read_metrics(run_dir)] == [1, 2]  # the refused resume touched nothing
