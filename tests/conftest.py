@@ -23,6 +23,16 @@ torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 TINY = ["debug=smoke", "logger=none", "algo.hidden=32"]
 
 
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """Tiny ops run on one thread (no OpenMP oversubscription on shared 2-core machines); a test
+    that changes torch's thread count (``trainer.num_threads``) does not leak it into the next."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 @pytest.fixture
 def compose():
     return compose_config

@@ -72,7 +72,8 @@ class EnvConfig:
 @dataclass
 class HERConfig:
     enabled: bool = True  # false: plain DDPG (no relabelling)
-    replay_k: float = 4.0  # relabelled share of a batch = 1 - 1 / (1 + replay_k) (0.8 for 4)
+    replay_k: float = 4.0  # future relabelling: share replay_k / (1 + replay_k + actual_k) of a batch (0.8 for 4)
+    actual_k: float = 0.0  # other episodes' desired goals (mrl "actual"): share actual_k / (1 + replay_k + actual_k)
 
 
 @dataclass
@@ -103,6 +104,10 @@ class AlgoConfig:
     replay_memory_budget_gb: float = 8.0  # above this the buffer is memory-mapped in the run folder
     batch_size: int = 256  # minibatch size of a DDPG update
     n_batches: int = 40  # DDPG updates per cycle
+    layer_norm: bool = False  # LayerNorm after each hidden linear layer, before its ReLU (actor and critic; ddpg only)
+    target_update_every: int = 0  # 0: one target update per cycle; N > 0: one after every N agent updates (ddpg only)
+    warmup_steps: int = 0  # no agent updates (nor target updates) until this many env steps were collected
+    random_steps: int = 0  # uniformly random actions in the cycles that start before this many env steps
     her: HERConfig = field(default_factory=HERConfig)  # hindsight relabelling of replayed goals
     normalizer: NormalizerConfig = field(default_factory=NormalizerConfig)  # running mean/std of obs and goals
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)  # behaviour-policy noise

@@ -141,6 +141,14 @@ def _algo(*names: str) -> Callable[[DictConfig], bool]:
 _TD3, _SAC = _algo("td3"), _algo("sac")
 
 
+def ddpg_only(default: Any) -> Check:
+    """``v == default`` unless ``algo.name`` is ddpg (the knob is implemented by the DDPG agent only)."""
+    return Check(
+        lambda v, cfg: cfg.algo.name == "ddpg" or v == default,
+        lambda key, cfg: f"{key}={show(default)} for algo.name={cfg.algo.name} (DDPG only)",
+    )
+
+
 def _above_key(other: str) -> Check:
     return Check(
         lambda v, cfg: _number(v) and v > OmegaConf.select(cfg, other),
@@ -170,7 +178,13 @@ RULES: tuple[Rule, ...] = (
     Rule("algo.batch_size", at_least(1), "Baselines: 256"),
     Rule("algo.batch_size", at_most_key("algo.buffer_size"), "Baselines: 256"),
     Rule("algo.n_batches", at_least(1), "Baselines: 40"),
+    Rule("algo.layer_norm", ddpg_only(False), "mrl preset: true"),
+    Rule("algo.target_update_every", at_least(0), "0: once per cycle; mrl: 10"),
+    Rule("algo.target_update_every", ddpg_only(0), "0: once per cycle; mrl: 10"),
+    Rule("algo.warmup_steps", at_least(0), "0: none; mrl: 5000"),
+    Rule("algo.random_steps", at_least(0), "0: none; mrl: 10000"),
     Rule("algo.her.replay_k", at_least(0), "relabel probability 1 - 1/(1 + k) in [0, 1); Baselines: 4"),
+    Rule("algo.her.actual_k", at_least(0), "0: future only; mrl futureactual_2_2: replay_k=2, actual_k=2"),
     Rule("algo.normalizer.eps", positive(), "Baselines: 0.01"),
     Rule("algo.normalizer.clip", positive(), "Baselines: 5.0"),
     Rule("algo.normalizer.clip_obs", positive(), "Baselines: 200.0"),

@@ -27,14 +27,6 @@ LOW = -1.0 / (1.0 - GAMMA)
 TINY = ["debug=smoke", "logger=none", "algo.hidden=16", "env.max_episode_steps=5", "curriculum.n_candidates=8"]
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def _loss_batch(n: int = 8) -> TensorDict:
     """Normalised inputs as the agents hand them to the losses; rewards on both sides of the clip range."""
     reward = torch.tensor([-1.0, 0.0, 5.0, -100.0, -1.0, 0.0, -3.0, 0.5])[:n, None]

@@ -3,21 +3,11 @@
 from __future__ import annotations
 
 import pytest
-import torch
 
 from vds_torchrl.keys import DEFAULT_KEYS
 from vds_torchrl.modules.ensemble import EnsembleQFunction
 from vds_torchrl.modules.networks import make_actor, make_normalizer_module, make_policy
 from vds_torchrl.replay.her import EpisodeReplayBuffer, rollout_to_episodes
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    # tiny ops: one thread avoids OpenMP oversubscription on shared 2-core machines
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def _policy(env, hidden: int = 16):

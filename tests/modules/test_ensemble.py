@@ -14,15 +14,6 @@ from vds_torchrl.objectives.ensemble import EnsembleTDLoss
 OBS, GOAL, ACT, K = 5, 3, 2, 4
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    # tiny ops: one thread avoids OpenMP oversubscription on shared 2-core machines
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def target_updater(e: EnsembleQFunction, polyak: float) -> SoftUpdate:
     """The curriculum's target update: torchrl's ``SoftUpdate`` over the ensemble TD loss.
 

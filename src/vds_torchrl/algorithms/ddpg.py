@@ -22,6 +22,8 @@ class DDPGAgent:
 
     ``policy`` normalises and acts deterministically (evaluation, VDS proposals);
     ``explore_policy`` adds Baselines' exploration (random actions + Gaussian noise).
+    ``target_update_every`` 0: the loop steps ``target_updater`` once per cycle; N > 0:
+    :meth:`update` steps it after every N-th update (mrl's schedule) and the loop does not.
     """
 
     def __init__(
@@ -37,6 +39,7 @@ class DDPGAgent:
         autocast: Autocast = FP32,
         compile: bool = False,
         device: torch.device | str = "cpu",
+        target_update_every: int = 0,
     ) -> None:
         self.autocast = autocast  # precision of the networks in update() (trainer.precision)
         self.normalizer, self.actor, self.critic, self.loss = normalizer, actor, critic, loss
@@ -46,6 +49,8 @@ class DDPGAgent:
         self.actor_optim = torch.optim.Adam(loss.actor_network_params.values(True, True), lr=lr_actor, fused=True)
         self.critic_optim = torch.optim.Adam(loss.value_network_params.values(True, True), lr=lr_critic, fused=True)
         self.target_updater = SoftUpdate(loss, eps=polyak)
+        self.target_update_every = int(target_update_every)
+        self.updates = 0  # update() calls so far (checkpointed: the target schedule survives a resume)
         self._losses = CompiledOrEager(self._loss_forward, compile, torch.device(device), "DDPG update")
 
     @classmethod
@@ -64,8 +69,9 @@ class DDPGAgent:
         obs, goal, act, max_u = dims.observation, dims.goal, dims.action, dims.max_action
         n = algo.normalizer
         normalizer = make_normalizer_module(obs, goal, n.eps, n.clip, n.clip_obs, keys).to(device)
-        actor = make_actor(obs, goal, act, max_u, algo.hidden, algo.layers, keys).to(device)
-        critic = make_critic(obs, goal, act, max_u, algo.hidden, algo.layers, keys).to(device)
+        ln = algo.layer_norm
+        actor = make_actor(obs, goal, act, max_u, algo.hidden, algo.layers, keys, layer_norm=ln).to(device)
+        critic = make_critic(obs, goal, act, max_u, algo.hidden, algo.layers, keys, layer_norm=ln).to(device)
         exploration = EpsilonGaussianExploration(max_u, algo.exploration.noise_eps, algo.exploration.random_eps, keys)
         loss = HERDDPGLoss(
             actor,
@@ -88,6 +94,7 @@ class DDPGAgent:
             autocast,
             compile=compile,
             device=device,
+            target_update_every=algo.target_update_every,
         )
 
     def _loss_forward(self, batch: TensorDictBase) -> TensorDictBase:
@@ -105,6 +112,9 @@ class DDPGAgent:
         (losses["loss_value"] + losses["loss_actor"]).backward()
         self.critic_optim.step()
         self.actor_optim.step()
+        self.updates += 1
+        if self.target_update_every and self.updates % self.target_update_every == 0:
+            self.target_updater.step()
         compiled = self._losses.is_compiled
         return TensorDict(
             loss_critic=keep(losses["loss_value"], compiled),
@@ -131,12 +141,13 @@ class DDPGAgent:
         self.normalizer.module.update(observation, goal)
 
     def state_dict(self) -> dict:
-        """Networks, targets, normaliser and optimisers (the checkpoint layout of earlier versions)."""
+        """Networks, targets, normaliser, optimisers (the layout of earlier versions) and the update count."""
         return {
             "loss": self.loss.state_dict(),  # actor, critic and their target copies
             "normalizer": self.normalizer.state_dict(),
             "actor_optim": self.actor_optim.state_dict(),
             "critic_optim": self.critic_optim.state_dict(),
+            "ddpg": {"updates": torch.tensor(self.updates)},
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -145,3 +156,4 @@ class DDPGAgent:
         self.normalizer.load_state_dict(state["normalizer"])
         self.actor_optim.load_state_dict(state["actor_optim"])
         self.critic_optim.load_state_dict(state["critic_optim"])
+        self.updates = int(state.get("ddpg", {}).get("updates", 0))  # checkpoints before the key: 0

@@ -30,3 +30,23 @@ class EpsilonGaussianExploration(TensorDictModuleBase):
         pick_random = torch.rand(u.shape[:-1] + (1,), device=u.device) < self.random_eps
         tensordict.set(self.keys.action, torch.where(pick_random, random_u, u))
         return tensordict
+
+
+class RandomActionPhase(TensorDictModuleBase):
+    """While ``active``, replace ``keys.action`` by a uniform action in ``[-max_action, max_action]``.
+
+    Appended to the exploring policy for ``algo.random_steps`` (mrl's ``initial_explore``); the
+    trainer switches it per cycle. Inactive, it leaves the action (and every RNG stream) alone.
+    """
+
+    def __init__(self, max_action: float, keys: GoalKeys = DEFAULT_KEYS) -> None:
+        super().__init__()
+        self.max_action, self.keys, self.active = max_action, keys, False
+        self.in_keys = [keys.action]
+        self.out_keys = [keys.action]
+
+    def forward(self, tensordict):
+        if self.active:
+            u = tensordict.get(self.keys.action)
+            tensordict.set(self.keys.action, (torch.rand_like(u) * 2 - 1) * self.max_action)
+        return tensordict

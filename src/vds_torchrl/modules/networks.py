@@ -20,13 +20,26 @@ def xavier_init_(module: nn.Module) -> nn.Module:
     return module
 
 
+def _norm(hidden: int, layer_norm: bool) -> dict:
+    """torchrl ``MLP`` kwargs: LayerNorm after each hidden Linear, before its ReLU (mrl's ``FCBody``), or none."""
+    return {"norm_class": nn.LayerNorm, "norm_kwargs": {"normalized_shape": hidden}} if layer_norm else {}
+
+
 class DeterministicActorNet(nn.Module):
     """``max_u * tanh(MLP(x))``."""
 
-    def __init__(self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float) -> None:
+    def __init__(
+        self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float, layer_norm: bool = False
+    ) -> None:
         super().__init__()
         self.mlp = xavier_init_(
-            MLP(in_features=in_dim, out_features=action_dim, num_cells=[hidden] * layers, activation_class=nn.ReLU)
+            MLP(
+                in_features=in_dim,
+                out_features=action_dim,
+                num_cells=[hidden] * layers,
+                activation_class=nn.ReLU,
+                **_norm(hidden, layer_norm),
+            )
         )
         self.max_action = max_action
 
@@ -38,10 +51,18 @@ class DeterministicActorNet(nn.Module):
 class QNet(nn.Module):
     """``MLP([x, u / max_u])`` -> one Q value."""
 
-    def __init__(self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float) -> None:
+    def __init__(
+        self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float, layer_norm: bool = False
+    ) -> None:
         super().__init__()
         self.mlp = xavier_init_(
-            MLP(in_features=in_dim + action_dim, out_features=1, num_cells=[hidden] * layers, activation_class=nn.ReLU)
+            MLP(
+                in_features=in_dim + action_dim,
+                out_features=1,
+                num_cells=[hidden] * layers,
+                activation_class=nn.ReLU,
+                **_norm(hidden, layer_norm),
+            )
         )
         self.max_action = max_action
 
@@ -69,9 +90,10 @@ def make_actor(
     hidden: int = 256,
     layers: int = 3,
     keys: GoalKeys = DEFAULT_KEYS,
+    layer_norm: bool = False,
 ) -> TensorDictModule:
     """Deterministic policy on the normalised input."""
-    net = DeterministicActorNet(obs_dim + goal_dim, action_dim, hidden, layers, max_action)
+    net = DeterministicActorNet(obs_dim + goal_dim, action_dim, hidden, layers, max_action, layer_norm)
     return TensorDictModule(net, in_keys=[keys.normalized_input], out_keys=[keys.action])
 
 
@@ -83,9 +105,10 @@ def make_critic(
     hidden: int = 256,
     layers: int = 3,
     keys: GoalKeys = DEFAULT_KEYS,
+    layer_norm: bool = False,
 ) -> TensorDictModule:
     """Q(s, a, g) on the normalised input and the scaled action."""
-    net = QNet(obs_dim + goal_dim, action_dim, hidden, layers, max_action)
+    net = QNet(obs_dim + goal_dim, action_dim, hidden, layers, max_action, layer_norm)
     return TensorDictModule(net, in_keys=[keys.normalized_input, keys.action], out_keys=[keys.state_action_value])
 
 

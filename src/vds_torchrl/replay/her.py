@@ -10,7 +10,10 @@ episodes.
 step ``t' ~ U{t+1, ..., T}`` and gathers the three frames ``t, t+1, t'`` in one indexing
 call; :class:`HindsightRelabel` turns those ``[B, 3]`` frames into a ``[B]`` transition
 tensordict, replacing the goal by ``ag_{t'}`` with probability ``relabel_probability``
-and recomputing the reward with the env family's vectorised reward.
+and recomputing the reward with the env family's vectorised reward. With mrl's "actual"
+relabelling on (``actual_probability > 0``), the sampler adds a fourth frame, frame 0 of a
+uniformly drawn stored episode, whose desired goal replaces the goal of another share of
+the transitions (mrl's ``futureactual``).
 """
 
 from __future__ import annotations
@@ -24,8 +27,9 @@ from torchrl.envs.transforms import Transform
 from vds_torchrl.envs.families import GoalFamily
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 
-CURRENT, NEXT, FUTURE = 0, 1, 2
-RELABELLED_KEY = "her_relabelled"
+CURRENT, NEXT, FUTURE, OTHER = 0, 1, 2, 3
+RELABELLED_KEY = "her_relabelled"  # future or actual relabelled
+ACTUAL_KEY = "her_actual"  # relabelled with another episode's desired goal (only with actual relabelling on)
 # How many of the frames (t, t+1, t') HindsightRelabel reads, per key (see FrameGatherMixin)
 _FRAMES_READ = {"observation": 2, "achieved_goal": 3, "desired_goal": 1, "action": 1}
 
@@ -35,11 +39,14 @@ class FutureGoalSampler(Sampler):
 
     Returns the index ``(episode[B, 3], frame[B, 3])`` with frames ``(t, t + 1, t')``,
     ``t ~ U{0..T-1}`` and ``t' ~ U{t+1..T}`` (Baselines' ``future_t``: strictly after t).
+    ``other_goal``: a fourth column ``(e', 0)``, ``e'`` uniform over the same episode rows
+    (mrl's "actual" goals; it may be the transition's own episode, as in mrl).
     """
 
-    def __init__(self, episode_length: int, generator: torch.Generator | None = None) -> None:
+    def __init__(self, episode_length: int, generator: torch.Generator | None = None, other_goal: bool = False) -> None:
         self.episode_length = episode_length
         self.generator = generator
+        self.other_goal = other_goal
 
     def draw(self, episode_ids: torch.Tensor, batch_size: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Index of ``batch_size`` transitions drawn from the given episode rows."""
@@ -50,7 +57,11 @@ class FutureGoalSampler(Sampler):
         offset = (torch.rand(batch_size, generator=self.generator, device=episode_ids.device) * (T - t)).long()
         future = t + 1 + offset.clamp_max(T - t - 1)
         frames = torch.stack([t, t + 1, future], dim=-1)
-        return episode.unsqueeze(-1).expand(-1, 3), frames
+        if not self.other_goal:
+            return episode.unsqueeze(-1).expand(-1, 3), frames
+        pick = torch.randint(len(episode_ids), (batch_size,), generator=self.generator, device=episode_ids.device)
+        episodes = torch.cat([episode.unsqueeze(-1).expand(-1, 3), episode_ids[pick].unsqueeze(-1)], dim=-1)
+        return episodes, torch.cat([frames, torch.zeros_like(t).unsqueeze(-1)], dim=-1)
 
     def sample(self, storage, batch_size: int):
         n = len(storage)
@@ -81,6 +92,9 @@ class HindsightRelabel(Transform):
     ``next``: observation, desired_goal, achieved_goal, reward (recomputed), done and
     terminated (False: these tasks only truncate, so the target always bootstraps).
     ``relabel_probability = 1 - 1 / (1 + replay_k)`` (0.8 for replay_k = 4); 0 disables HER.
+    ``actual_probability``: the share whose goal becomes the desired goal of frame ``OTHER``
+    (another stored episode's); one uniform draw per transition splits the batch into
+    future ``[0, p_f)``, actual ``[p_f, p_f + p_a)`` and original goals, as mrl's multinomial.
     """
 
     def __init__(
@@ -89,24 +103,37 @@ class HindsightRelabel(Transform):
         relabel_probability: float = 0.8,
         keys: GoalKeys = DEFAULT_KEYS,
         generator: torch.Generator | None = None,
+        actual_probability: float = 0.0,
     ) -> None:
         if not 0.0 <= relabel_probability <= 1.0:
             raise ValueError(f"relabel_probability must be in [0, 1], got {relabel_probability}")
+        if not 0.0 <= actual_probability <= 1.0 - relabel_probability + 1e-9:
+            raise ValueError(f"actual_probability must be in [0, 1 - relabel_probability], got {actual_probability}")
         super().__init__()
         self.family, self.relabel_probability, self.keys, self.generator = family, relabel_probability, keys, generator
+        self.actual_probability = actual_probability
 
     def forward(self, frames: TensorDictBase) -> TensorDictBase:
-        return self.relabel(frames, self.relabel_probability)
+        return self.relabel(frames, self.relabel_probability, self.actual_probability)
 
-    def relabel(self, frames: TensorDictBase, relabel_probability: float) -> TensorDictBase:
-        """The transitions of ``frames`` with a given relabel probability (``forward`` uses the configured one)."""
+    def relabel(
+        self, frames: TensorDictBase, relabel_probability: float, actual_probability: float = 0.0
+    ) -> TensorDictBase:
+        """The transitions of ``frames`` with given future and actual shares (``forward``: the configured ones)."""
         k = self.keys
         obs = frames.get(k.observation)
         ag = frames.get(k.achieved_goal)
-        goal = frames.get(k.desired_goal)[:, CURRENT]
+        desired = frames.get(k.desired_goal)
+        goal = desired[:, CURRENT]
         batch = obs.shape[0]
-        relabel = torch.rand(batch, generator=self.generator, device=obs.device) < relabel_probability
-        goal = torch.where(relabel.unsqueeze(-1), ag[:, FUTURE], goal)
+        u = torch.rand(batch, generator=self.generator, device=obs.device)
+        future = u < relabel_probability
+        goal = torch.where(future.unsqueeze(-1), ag[:, FUTURE], goal)
+        relabel, extra = future, {}
+        if actual_probability > 0:
+            actual = ~future & (u < relabel_probability + actual_probability)
+            goal = torch.where(actual.unsqueeze(-1), desired[:, OTHER], goal)
+            relabel, extra = future | actual, {ACTUAL_KEY: actual}
         next_ag = ag[:, NEXT]
         reward = self.family.reward(next_ag, goal).unsqueeze(-1)
         not_done = torch.zeros(batch, 1, dtype=torch.bool, device=obs.device)
@@ -117,6 +144,7 @@ class HindsightRelabel(Transform):
                 k.desired_goal: goal,
                 k.action: frames.get(k.action)[:, CURRENT],
                 RELABELLED_KEY: relabel,
+                **extra,
                 "next": {
                     k.observation: obs[:, NEXT],
                     k.achieved_goal: next_ag,
@@ -217,6 +245,7 @@ class EpisodeReplayBuffer(ReplayBuffer):
         keys: GoalKeys = DEFAULT_KEYS,
         device: str | torch.device = "cpu",
         storage=None,
+        actual_probability: float = 0.0,
     ) -> None:
         n_episodes = max(1, capacity // episode_length)
         self.episode_length = episode_length
@@ -225,10 +254,12 @@ class EpisodeReplayBuffer(ReplayBuffer):
         storage = storage if storage is not None else EpisodeStorage(n_episodes, device=device)
         if isinstance(storage, FrameGatherMixin):
             storage.frames_read = {getattr(keys, name): m for name, m in _FRAMES_READ.items()}
+            if actual_probability > 0:  # the desired goal of frame OTHER too
+                storage.frames_read[keys.desired_goal] = OTHER + 1
         super().__init__(
             storage=storage,
-            sampler=FutureGoalSampler(episode_length),
-            transform=HindsightRelabel(family, relabel_probability, keys),
+            sampler=FutureGoalSampler(episode_length, other_goal=actual_probability > 0),
+            transform=HindsightRelabel(family, relabel_probability, keys, actual_probability=actual_probability),
             batch_size=batch_size,
         )
 
@@ -243,10 +274,15 @@ class EpisodeReplayBuffer(ReplayBuffer):
     def sample_from(
         self, episode_ids: torch.Tensor, batch_size: int, relabel_probability: float | None = None
     ) -> TensorDict:
-        """HER transitions drawn from the given episode rows only (for normaliser updates)."""
+        """HER transitions drawn from the given episode rows only (for normaliser updates).
+
+        Actual goals come from those rows too; an explicit ``relabel_probability`` turns actual relabelling off.
+        """
         frames = self._storage.get(self._sampler.draw(episode_ids, batch_size))
         her = self.relabel
-        return her.relabel(frames, her.relabel_probability if relabel_probability is None else relabel_probability)
+        if relabel_probability is None:
+            return her.relabel(frames, her.relabel_probability, her.actual_probability)
+        return her.relabel(frames, relabel_probability)
 
     def episodes_state(self) -> dict:
         """The stored episodes and the ring writer's position, as tensors and ints (checkpoints)."""

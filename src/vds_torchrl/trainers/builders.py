@@ -76,8 +76,18 @@ def make_agent(
 
 
 def relabel_probability(her_cfg) -> float:
-    """Share of HER-relabelled transitions in a batch: ``1 - 1/(1 + replay_k)``, 0 without HER."""
-    return 1.0 - 1.0 / (1.0 + float(her_cfg.replay_k)) if her_cfg.enabled else 0.0
+    """Share of future-relabelled transitions: ``replay_k / (1 + replay_k + actual_k)``, 0 without HER.
+
+    Written ``1 - (1 + actual_k) / (1 + replay_k + actual_k)``: Baselines' ``1 - 1/(1 + replay_k)`` when actual_k = 0.
+    """
+    f, a = float(her_cfg.replay_k), float(her_cfg.actual_k)
+    return 1.0 - (1.0 + a) / (1.0 + f + a) if her_cfg.enabled else 0.0
+
+
+def actual_probability(her_cfg) -> float:
+    """Share relabelled with other episodes' desired goals: ``actual_k / (1 + replay_k + actual_k)`` (mrl)."""
+    f, a = float(her_cfg.replay_k), float(her_cfg.actual_k)
+    return a / (1.0 + f + a) if her_cfg.enabled else 0.0
 
 
 def make_replay(
@@ -108,6 +118,7 @@ def make_replay(
         keys=keys,
         device=device,
         storage=storage,
+        actual_probability=actual_probability(a.her),
     )
 
 

@@ -3,8 +3,11 @@
 ``vds-train``, the tests and the benchmarks all run :meth:`Trainer.train`. Per cycle: one
 episode per training env (a torchrl collector over the curriculum-wrapped env), stored whole,
 normaliser update on HER samples of them, ``algo.n_batches`` agent updates, the curriculum's
-learning step, one target update. Per epoch: deterministic evaluation on the env's own goals,
-the metrics, then the callbacks (checkpoints, figures, progress).
+learning step, one target update (none where the agent updates its targets itself,
+``algo.target_update_every > 0``). ``algo.warmup_steps``: no agent updates (nor target
+updates) in cycles that end before that many env steps; ``algo.random_steps``: uniformly
+random actions in the cycles that start before that many. Per epoch: deterministic evaluation
+on the env's own goals, the metrics, then the callbacks (checkpoints, figures, progress).
 """
 
 from __future__ import annotations
@@ -19,8 +22,11 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
+from tensordict.nn import TensorDictSequential
 
+from vds_torchrl.envs.specs import GoalEnvDims
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+from vds_torchrl.modules.exploration import RandomActionPhase
 from vds_torchrl.replay.her import rollout_to_episodes
 from vds_torchrl.trainers.builders import build_components
 from vds_torchrl.trainers.callbacks import Callback, default_callbacks
@@ -58,7 +64,11 @@ class Trainer:
         self.T = self.base_env.max_episode_steps
         self.n_epochs, self.n_cycles = int(cfg.trainer.n_epochs), int(cfg.trainer.n_cycles)
         self.train_env = self.curriculum.wrap_env(self.base_env)
-        self.collector = EpisodeCollector(self.train_env, self.agent.explore_policy, self.T)
+        policy, self.random_phase = self.agent.explore_policy, None
+        if cfg.algo.random_steps > 0:  # mrl's initial random actions, after the agent's exploration
+            self.random_phase = RandomActionPhase(GoalEnvDims.from_env(self.base_env, keys).max_action, keys)
+            policy = TensorDictSequential(policy, self.random_phase)
+        self.collector = EpisodeCollector(self.train_env, policy, self.T)
         self.callbacks = list(default_callbacks(cfg) if callbacks is None else callbacks)
         self.epoch, self.env_steps = 0, 0
         self.progress = EpochProgress()
@@ -69,6 +79,8 @@ class Trainer:
     # ------------------------------------------------------------------ one cycle
     def collect(self) -> TensorDictBase:
         """One episode per training env with exploration; returns the ``[B, T]`` rollout."""
+        if self.random_phase is not None:
+            self.random_phase.active = self.env_steps < self.cfg.algo.random_steps
         rollout = self.collector.collect()
         self.env_steps += rollout.numel()
         return rollout
@@ -80,7 +92,9 @@ class Trainer:
         self.agent.update_normalizer(sample.get(self.keys.observation), sample.get(self.keys.desired_goal))
 
     def update(self) -> dict[str, float]:
-        """``algo.n_batches`` agent updates; their mean losses."""
+        """``algo.n_batches`` agent updates; their mean losses (none before ``algo.warmup_steps``)."""
+        if self.env_steps < self.cfg.algo.warmup_steps:
+            return {}
         losses = [self.agent.update(self.replay.sample()) for _ in range(self.cfg.algo.n_batches)]
         return {k: v.item() for k, v in torch.stack(losses).mean().items()}
 
@@ -96,7 +110,8 @@ class Trainer:
         losses = self.update()
         t2 = time.perf_counter()
         curriculum_stats = {k: float(v) for k, v in self.curriculum.train_cycle(self.replay).items()}
-        self.agent.target_updater.step()
+        if losses and not getattr(self.agent, "target_update_every", 0):  # else the agent's own schedule
+            self.agent.target_updater.step()
         t3 = time.perf_counter()
         for key, value in {**losses, **{f"curriculum/{k}": v for k, v in curriculum_stats.items()}}.items():
             if not math.isfinite(value):
