@@ -66,6 +66,8 @@ HIDDEN, LAYERS = 256, 3
 TARGET_VS_SB3 = 2.0
 # modes measured: trainer.precision, "+compile" adds trainer.compile=true
 MODES = ("fp32", "bf16", "fp32+compile", "bf16+compile")
+# other backbones, each with its own preset's settings (SAC: the paper's batch 1000), fp32, same schedule
+ALGOS = ("td3_her", "sac_her")
 TARGET_VS_ROOFLINE = 0.8
 PARTS = ("collect", "store", "sample", "update", "target_and_curriculum", "other")
 
@@ -120,13 +122,21 @@ def load_average() -> float | None:
 
 
 # ---------------------------------------------------------------------------- ours
-def make_trainer(run_dir: str, n_cycles: int, device: str, threads: int | None, seed: int = 0, mode: str = "fp32"):
+def make_trainer(
+    run_dir: str,
+    n_cycles: int,
+    device: str,
+    threads: int | None,
+    seed: int = 0,
+    mode: str = "fp32",
+    algo: str = "ddpg_her",
+):
     from vds_torchrl.config import compose_config
     from vds_torchrl.trainers import Trainer
 
     overrides = [
         "env=fetch_push",
-        "algo=ddpg_her",
+        f"algo={algo}",
         "curriculum=uniform",
         "logger=none",
         "trainer.progress_bar=false",
@@ -136,7 +146,7 @@ def make_trainer(run_dir: str, n_cycles: int, device: str, threads: int | None, 
         f"seed={seed}",
         f"env.num_envs={NUM_ENVS}",
         f"algo.n_batches={UPDATES_PER_CYCLE}",
-        f"algo.batch_size={BATCH}",
+        *([f"algo.batch_size={BATCH}"] if algo == "ddpg_her" else []),
         f"trainer.precision={mode.split('+')[0]}",
         f"trainer.compile={'+compile' in mode}",
     ]
@@ -452,7 +462,11 @@ def main() -> None:
         for name in MODES
         if name != "fp32"
     }
-    for other in modes.values():
+    backbones = {
+        name: make_trainer(tempfile.mkdtemp(prefix=f"vds_throughput_{name}_"), 2, args.device, args.threads, algo=name)
+        for name in ALGOS
+    }
+    for other in (*modes.values(), *backbones.values()):
         other.train(epochs=1)
     timers = instrument(trainer)
     trainer_round(trainer, timers, 1)  # warm the wrappers
@@ -488,7 +502,7 @@ def main() -> None:
     for r in range(rounds):
         for k, v in trainer_round(trainer, timers, cycles).items():
             per_round[k].append(v)
-        for name, other in modes.items():
+        for name, other in (*modes.items(), *backbones.items()):
             per_round[f"{name}_env_steps_per_s"].append(mode_round(other, cycles))
         t_env = time_raw_env(env, rng, 200, env_state)
         order = list(pures) if r % 2 == 0 else list(pures)[::-1]  # alternate which optimizer goes first
@@ -597,6 +611,9 @@ def main() -> None:
     # one entry per mode (the same loop, trainer.precision/compile), medians over the same rounds
     result["modes"] = {"fp32": med["env_steps_per_s"], **{n: med[f"{n}_env_steps_per_s"] for n in modes}}
     result["mode"] = max(result["modes"], key=result["modes"].get)  # the fastest (learning parity: see README)
+    for name in backbones:  # sac_her_env_steps_per_s, td3_her_env_steps_per_s beside DDPG's env_steps_per_s
+        result[f"{name}_env_steps_per_s"] = med[f"{name}_env_steps_per_s"]
+        result[f"ratio_{name}_vs_ddpg"] = statistics.median(paired(f"{name}_env_steps_per_s", "env_steps_per_s"))
     result["ratio_bf16_vs_flop_roofline_bf16"] = (
         result["modes"]["bf16"] / result["flop_roofline_bf16_env_steps_per_s"] if "bf16" in result["modes"] else None
     )
@@ -638,7 +655,7 @@ def main() -> None:
                 )
                 if k in per_round
             }
-            | {f"{n}_env_steps_per_s": per_round[f"{n}_env_steps_per_s"] for n in modes},
+            | {f"{n}_env_steps_per_s": per_round[f"{n}_env_steps_per_s"] for n in (*modes, *backbones)},
             **machine_info(),
             "load_average_start": load_start,
             "load_average_end": load_average(),
@@ -694,6 +711,12 @@ def main() -> None:
         + ", ".join(f"{n} {v:.1f}" for n, v in result["modes"].items())
         + "".join(f"; {n}/fp32 {result[f'ratio_{n}_vs_fp32']:.2f}x" for n in modes)
         + f"; fastest: {result['mode']}"
+    )
+    print(
+        "backbones (fp32, own presets): "
+        + ", ".join(
+            f"{n} {result[f'{n}_env_steps_per_s']:.1f} ({result[f'ratio_{n}_vs_ddpg']:.2f}x DDPG)" for n in backbones
+        )
     )
     print(f"\nBaselines epoch incl. 10 eval rollouts per env (wall): {epoch_rate:.1f} env-steps/s")
     if "profile_top" in result:
