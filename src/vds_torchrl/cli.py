@@ -108,7 +108,52 @@ def with_resume_overrides(saved: DictConfig, composed: DictConfig) -> DictConfig
     return saved
 
 
+def precheck_overrides(argv: list[str]) -> None:
+    """Compose a single run's overrides once before Hydra does, so that a misspelt key, a key the
+    chosen component does not have (``algo.policy_noise`` on DDPG) or an unknown choice fails in
+    one line instead of Hydra's multi-line report. Sweeps (``-m``) and Hydra's own flags are left to Hydra."""
+    if any(a.startswith("-") for a in argv):
+        return
+    overrides = [a for a in argv if not a.lstrip("+~").startswith("hydra")]
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from vds_torchrl.config import compose_config
+
+    try:
+        compose_config(overrides)
+    except (HydraException, OmegaConfBaseException) as err:
+        fail(one_line(err))
+
+
+def one_line(err: BaseException) -> str:
+    """Hydra's composition error as one line with the fix."""
+    lines = [line.strip() for line in str(err).strip().splitlines() if line.strip()]
+    head = lines[0] if lines else type(err).__name__
+    if head.startswith("Could not override"):
+        key = head.split("'")[1] if "'" in head else "?"
+        return (
+            f"{key}: not a key of the composed config; check the spelling, or choose the algo/curriculum/env "
+            "that has it (vds-train --cfg job prints every key)"
+        )
+    if "Could not find" in head:
+        choice = head.split("'")[-2] if head.count("'") >= 2 else "?"
+        group = choice.split("/")[0]
+        options = []
+        for line in lines[2:]:
+            if line.startswith("Config search path"):
+                break
+            options.append(line)
+        return f"{group}={choice.split('/', 1)[-1]}: unknown choice; choose one of {' | '.join(options)}"
+    if head.startswith("Error merging override") and err.__cause__ is not None:
+        override = head.removeprefix("Error merging override").strip()
+        cause = (str(err.__cause__).strip().splitlines() or [type(err.__cause__).__name__])[0]
+        return f"{override}: {cause}"
+    return " ".join(lines)[:400]
+
+
 def main() -> None:
+    precheck_overrides(sys.argv[1:])
     train()
 
 

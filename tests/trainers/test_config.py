@@ -299,7 +299,13 @@ CLI_BAD = [
     ("curriculum=vds curriculum.ensemble_size=1", "curriculum.ensemble_size"),
     ("algo.batch_size=2000000", "algo.batch_size"),
 ]
-CLI_HYDRA = [("device=gpu", "Invalid value 'gpu'"), ("curriculum.disagreement=foo", "Invalid value 'foo'")]
+CLI_HYDRA = [
+    ("device=gpu", "Invalid value 'gpu'"),
+    ("curriculum.disagreement=foo", "Invalid value 'foo'"),
+    ("algo.policy_noise=0.1", "algo.policy_noise: not a key"),  # TD3's option on DDPG
+    ("curriculum=foo", "curriculum=foo: unknown choice; choose one of alp_gmm"),
+    ("algo.batch_size=abc", "algo.batch_size=abc: Value 'abc'"),
+]
 
 
 @pytest.fixture(scope="module")
@@ -334,3 +340,5 @@ def test_vds_train_hydra_errors_have_no_traceback(cli_runs, line, message):
     assert run.returncode != 0
     assert "Traceback" not in run.stderr + run.stdout
     assert message in run.stderr and "run folder" not in run.stdout
+    lines = [x for x in run.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and lines[0].startswith("vds-train: error: "), run.stderr  # one line, with the fix
