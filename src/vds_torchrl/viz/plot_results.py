@@ -171,10 +171,13 @@ def plot_curves(
     envs = list(dict.fromkeys(c.env for c in curves))
     ncols = min(4, len(envs))
     nrows = math.ceil(len(envs) / ncols)
-    legend_h = 0.45  # inches kept free under the panels for the shared legend
-    height = 3.1 * nrows + legend_h
     # at least 6.5 inches wide so the title fits when there are only one or two panels
-    fig, axes = plt.subplots(nrows, ncols, figsize=(max(6.5, 4.0 * ncols), height), squeeze=False)
+    width = max(6.5, 4.0 * ncols)
+    n_lines = len({c.line for c in curves})
+    legend_cols = max(1, min(n_lines, int(width / 2.0)))  # ~2 inches per entry: long names stay inside
+    legend_h = 0.25 + 0.25 * math.ceil(n_lines / legend_cols)  # inches kept free under the panels
+    height = 3.1 * nrows + legend_h
+    fig, axes = plt.subplots(nrows, ncols, figsize=(width, height), squeeze=False)
     extra_colors = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"] * 10)
     colors: dict[str, str] = {}
     handles: dict[str, object] = {}
@@ -207,7 +210,7 @@ def plot_curves(
         [handles[k] for k in labels],
         labels,
         loc="lower center",
-        ncol=min(len(labels), 6),
+        ncol=legend_cols,
         frameon=False,
         bbox_to_anchor=(0.5, 0.0),
     )
