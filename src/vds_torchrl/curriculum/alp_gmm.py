@@ -23,7 +23,7 @@ from scipy.spatial import cKDTree
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
-from vds_torchrl.curriculum.teacher import BoxTeacher, BoxTeacherCurriculum, teacher_rng
+from vds_torchrl.curriculum.teacher import BoxTeacher, BoxTeacherCurriculum
 from vds_torchrl.keys import DEFAULT_KEYS
 
 #: salt of the teacher's random stream (:func:`~vds_torchrl.curriculum.teacher.teacher_rng`)
@@ -338,7 +338,7 @@ def make_alp_gmm_curriculum(
     **_,
 ) -> BoxTeacherCurriculum:
     """ALP-GMM in the env's goal box, settings from ``cfg.curriculum`` (checked at start)."""
-    space = env.goal_space()
-    rng = teacher_rng(cfg.seed, ALP_GMM_SALT)
-    teacher = ALPGMMTeacher(space.dim, rng, **gmm_settings(cfg.curriculum))
-    return BoxTeacherCurriculum(teacher, space, rng, env.max_episode_steps, keys=keys, device=device)
+    settings = gmm_settings(cfg.curriculum)
+    return BoxTeacherCurriculum.in_goal_box(
+        cfg, env, ALP_GMM_SALT, lambda dim, rng: ALPGMMTeacher(dim, rng, **settings), keys=keys, device=device
+    )

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from vds_torchrl.curriculum.alp_gmm import GMMTeacher, gmm_settings, state_array, state_tensor
-from vds_torchrl.curriculum.teacher import BoxTeacherCurriculum, teacher_rng
+from vds_torchrl.curriculum.teacher import BoxTeacherCurriculum
 from vds_torchrl.keys import DEFAULT_KEYS
 
 #: salt of the teacher's random stream (:func:`~vds_torchrl.curriculum.teacher.teacher_rng`)
@@ -76,7 +76,8 @@ def make_covar_gmm_curriculum(
 ) -> BoxTeacherCurriculum:
     """Covar-GMM in the env's goal box, settings from ``cfg.curriculum`` (checked at start)."""
     c = cfg.curriculum
-    space = env.goal_space()
-    rng = teacher_rng(cfg.seed, COVAR_GMM_SALT)
-    teacher = CovarGMMTeacher(space.dim, rng, absolute_lp=bool(c.absolute_lp), **gmm_settings(c))
-    return BoxTeacherCurriculum(teacher, space, rng, env.max_episode_steps, keys=keys, device=device)
+
+    def make_teacher(dim, rng):
+        return CovarGMMTeacher(dim, rng, absolute_lp=bool(c.absolute_lp), **gmm_settings(c))
+
+    return BoxTeacherCurriculum.in_goal_box(cfg, env, COVAR_GMM_SALT, make_teacher, keys=keys, device=device)

@@ -37,7 +37,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from vds_torchrl.curriculum.teacher import BoxTeacher, BoxTeacherCurriculum, teacher_rng
+from vds_torchrl.curriculum.teacher import BoxTeacher, BoxTeacherCurriculum
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 
 __all__ = ["GoalGANTeacher", "make_goal_gan_curriculum"]
@@ -274,20 +274,22 @@ def make_goal_gan_curriculum(
     **_,
 ) -> BoxTeacherCurriculum:
     """Build GoalGAN from ``cfg.curriculum`` (``goid_*``, ``gan_*``) in the env's goal box; its GAN runs on CPU."""
-    c, space = cfg.curriculum, env.goal_space()
-    rng = teacher_rng(cfg.seed, GOAL_GAN_SALT)
-    teacher = GoalGANTeacher(
-        space.dim,
-        rng,
-        goid_low=c.goid_low,
-        goid_high=c.goid_high,
-        rollouts_per_goal=c.gan_rollouts_per_goal,
-        p_old=c.gan_p_old,
-        goal_noise=c.gan_goal_noise,
-        update_size=c.gan_update_size,
-        iterations=c.gan_iterations,
-        noise_dim=c.gan_noise_dim,
-        hidden=c.gan_hidden,
-        lr=c.gan_lr,
-    )
-    return BoxTeacherCurriculum(teacher, space, rng, env.max_episode_steps, keys=keys, device=device)
+    c = cfg.curriculum
+
+    def make_teacher(dim, rng):
+        return GoalGANTeacher(
+            dim,
+            rng,
+            goid_low=c.goid_low,
+            goid_high=c.goid_high,
+            rollouts_per_goal=c.gan_rollouts_per_goal,
+            p_old=c.gan_p_old,
+            goal_noise=c.gan_goal_noise,
+            update_size=c.gan_update_size,
+            iterations=c.gan_iterations,
+            noise_dim=c.gan_noise_dim,
+            hidden=c.gan_hidden,
+            lr=c.gan_lr,
+        )
+
+    return BoxTeacherCurriculum.in_goal_box(cfg, env, GOAL_GAN_SALT, make_teacher, keys=keys, device=device)

@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from vds_torchrl.curriculum.teacher import BoxTeacher, BoxTeacherCurriculum, teacher_rng
+from vds_torchrl.curriculum.teacher import BoxTeacher, BoxTeacherCurriculum
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 
 __all__ = ["RIACTeacher", "make_riac_curriculum", "window_alp"]
@@ -197,14 +197,16 @@ def make_riac_curriculum(
     **_,
 ) -> BoxTeacherCurriculum:
     """Build RIAC from ``cfg.curriculum`` (``random_ratio``, ``region_*``) in the env's goal box."""
-    c, space = cfg.curriculum, env.goal_space()
-    rng = teacher_rng(cfg.seed, RIAC_SALT)
-    teacher = RIACTeacher(
-        space.dim,
-        rng,
-        random_ratio=c.random_ratio,
-        max_points=c.region_max_points,
-        split_attempts=c.region_split_attempts,
-        min_fraction=c.region_min_fraction,
-    )
-    return BoxTeacherCurriculum(teacher, space, rng, env.max_episode_steps, keys=keys, device=device)
+    c = cfg.curriculum
+
+    def make_teacher(dim, rng):
+        return RIACTeacher(
+            dim,
+            rng,
+            random_ratio=c.random_ratio,
+            max_points=c.region_max_points,
+            split_attempts=c.region_split_attempts,
+            min_fraction=c.region_min_fraction,
+        )
+
+    return BoxTeacherCurriculum.in_goal_box(cfg, env, RIAC_SALT, make_teacher, keys=keys, device=device)

@@ -152,6 +152,15 @@ class BoxTeacherCurriculum(Curriculum):
         self.transform = GoalResetTransform(self.propose, keys=keys)
         self._episodes = 0
 
+    @classmethod
+    def in_goal_box(
+        cls, cfg, env: EnvBase, salt: int, make_teacher: Callable[[int, np.random.Generator], BoxTeacher], **kwargs
+    ) -> BoxTeacherCurriculum:
+        """The builders' common part: ``make_teacher(dim, rng)`` in ``env``'s goal box, with the run-seeded
+        stream ``teacher_rng(cfg.seed, salt)``; ``kwargs`` (``keys``, ``device``) go to the curriculum."""
+        space, rng = env.goal_space(), teacher_rng(cfg.seed, salt)
+        return cls(make_teacher(space.dim, rng), space, rng, env.max_episode_steps, **kwargs)
+
     def wrap_env(self, env: EnvBase) -> EnvBase:
         return TransformedEnv(env, self.transform)
 
