@@ -8,6 +8,7 @@ from tensordict.nn import TensorDictSequential
 from torchrl.envs import EnvBase
 from torchrl.objectives import SoftUpdate
 
+from vds_torchrl.algorithms.base import GoalAgent
 from vds_torchrl.envs.specs import GoalEnvDims
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.compile import CompiledOrEager, keep
@@ -17,7 +18,7 @@ from vds_torchrl.modules.precision import FP32, Autocast
 from vds_torchrl.objectives.ddpg import HERDDPGLoss
 
 
-class DDPGAgent:
+class DDPGAgent(GoalAgent):
     """DDPG on HER batches (SPEC section 3): one :meth:`update` is a critic and an actor step.
 
     ``policy`` normalises and acts deterministically (evaluation, VDS proposals);
@@ -97,14 +98,9 @@ class DDPGAgent:
             target_update_every=algo.target_update_every,
         )
 
-    def _loss_forward(self, batch: TensorDictBase) -> TensorDictBase:
-        with self.autocast():  # bf16 matrix products when trainer.precision asks; the losses come out fp32
-            return self.loss(batch)
-
     def update(self, batch: TensorDictBase) -> TensorDictBase:
         """One DDPG step on a replay batch (critic then actor, like Baselines); returns its losses."""
-        self.normalizer(batch)  # fp32, outside autocast
-        self.normalizer(batch.get("next"))
+        self.normalize_batch(batch)
         losses = self._losses(batch)  # compiled when trainer.compile=true
         self.critic_optim.zero_grad(set_to_none=True)
         self.actor_optim.zero_grad(set_to_none=True)
@@ -122,38 +118,11 @@ class DDPGAgent:
             q_mean=keep(losses["pred_value"].mean(), compiled),
         )
 
-    @torch.no_grad()
-    def value(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-        """``Q(s, pi(s, g), g)`` of the online critic at the deterministic action, ``[*batch]``.
-
-        The one view of the agent's value a curriculum gets (MEGA's cutoff, figures), so curricula
-        work on any backbone that provides it.
-        """
-        k = self.loss.keys
-        td = TensorDict({k.observation: observation, k.desired_goal: goal}, batch_size=observation.shape[:-1])
-        with self.autocast():
-            td = self.policy(td)  # normalises observation and goal, writes the action
-            td = self.critic(td)
-        return td.get(k.state_action_value).squeeze(-1).float()
-
-    def update_normalizer(self, observation: torch.Tensor, goal: torch.Tensor) -> None:
-        """Add a batch of observations and goals to the running normaliser statistics."""
-        self.normalizer.module.update(observation, goal)
-
     def state_dict(self) -> dict:
         """Networks, targets, normaliser, optimisers (the layout of earlier versions) and the update count."""
-        return {
-            "loss": self.loss.state_dict(),  # actor, critic and their target copies
-            "normalizer": self.normalizer.state_dict(),
-            "actor_optim": self.actor_optim.state_dict(),
-            "critic_optim": self.critic_optim.state_dict(),
-            "ddpg": {"updates": torch.tensor(self.updates)},
-        }
+        return {**self.common_state(), "ddpg": {"updates": torch.tensor(self.updates)}}
 
     def load_state_dict(self, state: dict) -> None:
         """In-place copies: the optimisers and the target updater keep pointing at the same tensors."""
-        self.loss.load_state_dict(state["loss"])
-        self.normalizer.load_state_dict(state["normalizer"])
-        self.actor_optim.load_state_dict(state["actor_optim"])
-        self.critic_optim.load_state_dict(state["critic_optim"])
+        self.load_common_state(state)
         self.updates = int(state.get("ddpg", {}).get("updates", 0))  # checkpoints before the key: 0

@@ -9,6 +9,7 @@ from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType
 from torchrl.objectives import SoftUpdate
 
+from vds_torchrl.algorithms.base import GoalAgent
 from vds_torchrl.envs.specs import GoalEnvDims
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.compile import CompiledOrEager, keep
@@ -20,7 +21,7 @@ from vds_torchrl.modules.twin import TwinQMin, make_twin_critics
 from vds_torchrl.objectives.sac import HERSACLoss
 
 
-class SACAgent:
+class SACAgent(GoalAgent):
     """SAC on HER batches (SPEC section 8): one :meth:`update` is a twin-critic, an actor and a
     temperature step (one backward through their sum: the three touch disjoint parameters).
 
@@ -107,14 +108,9 @@ class SACAgent:
             device=device,
         )
 
-    def _loss_forward(self, batch: TensorDictBase) -> TensorDictBase:
-        with self.autocast():  # bf16 matrix products when trainer.precision asks; the losses come out fp32
-            return self.loss(batch)
-
     def update(self, batch: TensorDictBase) -> TensorDictBase:
         """One SAC step on a replay batch: critics, actor and temperature; returns its losses."""
-        self.normalizer(batch)  # fp32, outside autocast
-        self.normalizer(batch.get("next"))
+        self.normalize_batch(batch)
         losses = self._losses(batch)  # compiled when trainer.compile=true
         optims = [o for o in (self.critic_optim, self.actor_optim, self.alpha_optim) if o is not None]
         for optim in optims:
@@ -132,36 +128,15 @@ class SACAgent:
             entropy=keep(losses["entropy"], compiled),
         )
 
-    @torch.no_grad()
-    def value(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-        """``min_i Q_i(s, pi(s, g), g)`` of the twin online critics at the deterministic action, ``[*batch]``."""
-        k = self.loss.keys
-        td = TensorDict({k.observation: observation, k.desired_goal: goal}, batch_size=observation.shape[:-1])
-        with self.autocast():
-            td = self.critic(self.policy(td))  # the policy normalises observation and goal, writes the action
-        return td.get(k.state_action_value).squeeze(-1).float()
-
-    def update_normalizer(self, observation: torch.Tensor, goal: torch.Tensor) -> None:
-        """Add a batch of observations and goals to the running normaliser statistics."""
-        self.normalizer.module.update(observation, goal)
-
     def state_dict(self) -> dict:
         """Networks, target critics, temperature, normaliser and optimisers (DDPG's layout plus ``alpha_optim``)."""
-        state = {
-            "loss": self.loss.state_dict(),  # actor, twin critics, their targets, log_alpha, target entropy
-            "normalizer": self.normalizer.state_dict(),
-            "actor_optim": self.actor_optim.state_dict(),
-            "critic_optim": self.critic_optim.state_dict(),
-        }
+        state = self.common_state()  # the loss holds actor, twin critics, their targets, log_alpha
         if self.alpha_optim is not None:
             state["alpha_optim"] = self.alpha_optim.state_dict()
         return state
 
     def load_state_dict(self, state: dict) -> None:
         """In-place copies: the optimisers and the target updater keep pointing at the same tensors."""
-        self.loss.load_state_dict(state["loss"])
-        self.normalizer.load_state_dict(state["normalizer"])
-        self.actor_optim.load_state_dict(state["actor_optim"])
-        self.critic_optim.load_state_dict(state["critic_optim"])
+        self.load_common_state(state)
         if self.alpha_optim is not None:
             self.alpha_optim.load_state_dict(state["alpha_optim"])

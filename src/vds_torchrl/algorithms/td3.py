@@ -8,6 +8,7 @@ from tensordict.nn import TensorDictSequential
 from torchrl.envs import EnvBase
 from torchrl.objectives import SoftUpdate
 
+from vds_torchrl.algorithms.base import GoalAgent
 from vds_torchrl.envs.specs import GoalEnvDims
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.compile import CompiledOrEager, keep
@@ -18,7 +19,7 @@ from vds_torchrl.modules.twin import TwinQMin, make_twin_critics
 from vds_torchrl.objectives.td3 import HERTD3Loss
 
 
-class TD3Agent:
+class TD3Agent(GoalAgent):
     """TD3 on HER batches (SPEC section 8): every :meth:`update` is a twin-critic step, every
     ``policy_delay``-th one (the 1st, the ``1 + policy_delay``-th, ...) also an actor step.
 
@@ -101,10 +102,6 @@ class TD3Agent:
             device=device,
         )
 
-    def _loss_forward(self, batch: TensorDictBase) -> TensorDictBase:
-        with self.autocast():  # bf16 matrix products when trainer.precision asks; the losses come out fp32
-            return self.loss(batch)
-
     def _critic_forward(self, batch: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         with self.autocast():
             loss_value, metadata = self.loss.value_loss(batch)
@@ -112,8 +109,7 @@ class TD3Agent:
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
         """One critic step on a replay batch, with an actor step on every ``policy_delay``-th call."""
-        self.normalizer(batch)  # fp32, outside autocast
-        self.normalizer(batch.get("next"))
+        self.normalize_batch(batch)
         actor_turn = self.updates % self.policy_delay == 0
         self.updates += 1
         self.critic_optim.zero_grad(set_to_none=True)
@@ -137,34 +133,15 @@ class TD3Agent:
             q_mean=keep(pred_value.mean(), compiled),  # both critics at the replayed actions
         )
 
-    @torch.no_grad()
-    def value(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-        """``min_i Q_i(s, pi(s, g), g)`` of the twin online critics at the deterministic action, ``[*batch]``."""
-        k = self.loss.keys
-        td = TensorDict({k.observation: observation, k.desired_goal: goal}, batch_size=observation.shape[:-1])
-        with self.autocast():
-            td = self.critic(self.policy(td))  # the policy normalises observation and goal, writes the action
-        return td.get(k.state_action_value).squeeze(-1).float()
-
-    def update_normalizer(self, observation: torch.Tensor, goal: torch.Tensor) -> None:
-        """Add a batch of observations and goals to the running normaliser statistics."""
-        self.normalizer.module.update(observation, goal)
-
     def state_dict(self) -> dict:
         """Networks, targets, normaliser, optimisers and the update count (DDPG's layout plus ``td3``)."""
         return {
-            "loss": self.loss.state_dict(),  # actor, twin critics and their target copies
-            "normalizer": self.normalizer.state_dict(),
-            "actor_optim": self.actor_optim.state_dict(),
-            "critic_optim": self.critic_optim.state_dict(),
+            **self.common_state(),  # actor, twin critics and their target copies, normaliser, optimisers
             "td3": {"updates": torch.tensor(self.updates), "last_loss_actor": self._last_loss_actor.clone()},
         }
 
     def load_state_dict(self, state: dict) -> None:
         """In-place copies: the optimisers and the target updater keep pointing at the same tensors."""
-        self.loss.load_state_dict(state["loss"])
-        self.normalizer.load_state_dict(state["normalizer"])
-        self.actor_optim.load_state_dict(state["actor_optim"])
-        self.critic_optim.load_state_dict(state["critic_optim"])
+        self.load_common_state(state)
         self.updates = int(state["td3"]["updates"])
         self._last_loss_actor = state["td3"]["last_loss_actor"].to(self._last_loss_actor.device)
