@@ -17,7 +17,7 @@ from vds_torchrl.trainers import Trainer
 from vds_torchrl.validation import validate_config
 
 TINY = ["debug=smoke", "logger=none", "algo.hidden=16", "env.max_episode_steps=5", "curriculum.n_candidates=8"]
-FAMILIES = ("maze_a", "fetch_reach", "hand_manipulate_block_rotate_z")
+FAMILIES = ("maze_a", "fetch_reach", "hand_manipulate_block_rotate_z", "ant_umaze")
 CHOOSERS = [c for c in CURRICULA.names() if c != "uniform"]
 
 

@@ -2,7 +2,7 @@
 
 Parametrised over the registries, so a new entry is covered the moment it is registered: every
 env with the uniform and VDS curricula, and every curriculum on one env of each family (maze,
-Fetch, Hand reaching, Hand manipulation), with DDPG; every other algorithm on one env of each
+Fetch, Hand reaching, Hand manipulation) and on both Ant mazes, with DDPG; every other algorithm on one env of each
 family with uniform and VDS, and with every curriculum on maze_a.
 """
 
@@ -23,6 +23,7 @@ ALGO_PRESET = {"ddpg": "ddpg_her", "td3": "td3_her", "sac": "sac_her"}
 FAMILY_ENVS = ("maze_a", "fetch_push", "hand_reach", "hand_manipulate_block_rotate_z")
 PAIRS = [(env, c) for env in ENVS for c in ("uniform", "vds")]
 PAIRS += [(env, c) for c in CURRICULA for env in FAMILY_ENVS if (env, c) not in PAIRS]
+PAIRS += [(env, c) for c in CURRICULA for env in ("ant_umaze", "ant_open") if (env, c) not in PAIRS]
 # DDPG on the whole matrix; the other backbones (same envs, replay and curricula code) on one
 # env of each family with uniform and VDS, and every curriculum on maze_a, to keep the suite fast
 OTHER_PAIRS = [(env, c) for env in FAMILY_ENVS for c in ("uniform", "vds")]

@@ -8,5 +8,5 @@ exec .venv/bin/vds-train -m experiment=paper_baselines \
   env=maze_a,maze_b \
   curriculum=uniform,vds_light,alp_gmm,covar_gmm,riac,goal_gan,mega,omega \
   seed=$SEEDS trainer.n_epochs=50 trainer.progress_bar=false resume=auto viz.every=16 \
-  hydra/launcher=parallel hydra.launcher.n_jobs=2 \
+  hydra/launcher=parallel hydra.launcher.n_jobs=${JOBS:-2} \
   hydra.sweep.dir=docs/results/curricula/runs

@@ -38,9 +38,18 @@ def make_env(
 
         env = WorkerGoalEnv(env_id, num_envs=num_envs, max_episode_steps=t, device=device, keys=keys)
     else:
-        from vds_torchrl.envs.robotics import RoboticsGoalEnv
-
-        env = RoboticsGoalEnv(env_id, num_envs=num_envs, max_episode_steps=t, device=device, keys=keys)
+        env = simulator_env_class(env_id)(env_id, num_envs=num_envs, max_episode_steps=t, device=device, keys=keys)
     if seed is not None:
         env.set_seed(seed)
     return env
+
+
+def simulator_env_class(env_id: str) -> type:
+    """The in-process batched env class of a gymnasium-robotics task (also what each env worker holds)."""
+    if spec_for_id(env_id).family is EnvFamily.ant_maze:
+        from vds_torchrl.envs.ant_maze import AntMazeGoalEnv
+
+        return AntMazeGoalEnv
+    from vds_torchrl.envs.robotics import RoboticsGoalEnv
+
+    return RoboticsGoalEnv

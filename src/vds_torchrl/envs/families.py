@@ -51,6 +51,18 @@ class DistanceThresholdFamily(GoalFamily):
         return f"{type(self).__name__}(goal_dim={self.goal_dim}, distance_threshold={self.distance_threshold})"
 
 
+class InclusiveDistanceFamily(DistanceThresholdFamily):
+    """Success at distance ``<=`` the threshold, for reward and success alike (gymnasium-robotics mazes).
+
+    AntMaze's reward is ``d <= 0.45`` and its ``info["success"]`` too, so unlike Fetch the two
+    never differ; the project's convention maps the env's 0/1 reward to -1/0.
+    """
+
+    def success(self, achieved: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
+        d = torch.linalg.vector_norm(achieved.double() - desired.double(), dim=-1)
+        return d <= self.distance_threshold
+
+
 # --- shadow-hand manipulate envs -------------------------------------------------------
 #
 # The helpers below are torch ports of gymnasium_robotics.utils.rotations (1.4.2). They keep

@@ -5,7 +5,7 @@ the box of its own goal distribution and how a point of it becomes a valid goal:
 
 * Fetch: the box the env samples targets from (gripper start + offset +- ``target_range``);
   dimensions the env keeps fixed (the table height of Push/Slide) are not part of the box;
-* mazes: the maze's extent, a point inside a wall moved to the nearest free cell;
+* mazes (2-d and Ant): the maze's extent, a point inside a wall moved to the nearest free cell;
 * Hand: the per-dimension range of the env's own goals (position and quaternion
   components; the quaternion part is renormalised). The env's goal parameters (offset,
   rotation angles) are not exposed by gymnasium-robotics, so this is the box they span.
@@ -63,27 +63,50 @@ class BoxGoalSpace:
         return f"{type(self).__name__}(dim={self.dim}, low={self.low.tolist()}, high={self.high.tolist()})"
 
 
-class MazeGoalSpace(BoxGoalSpace):
-    """The maze's extent ``[-1, 1]^2``; points inside walls go to the nearest point of a free cell."""
+class CellGoalSpace(BoxGoalSpace):
+    """A box tiled by free cells: points outside every free cell go to the nearest point of one.
 
-    def __init__(self, family) -> None:
-        super().__init__(torch.full((2,), -1.0), torch.full((2,), 1.0))
-        from vds_torchrl.envs.maze import GRID_SIZE
+    Args:
+        low, high: ``[2]`` extent of the free cells (the teacher's box).
+        cell_low, cell_high: ``[F, 2]`` corners of each free cell, in goal coordinates.
+    """
 
-        cells = family.free_cells.to(torch.float32)  # [F, 2] (row, col)
-        # free cell c covers [c / G * 2 - 1, (c + 1) / G * 2 - 1] per axis, in the same (row, col) order as goals
-        self.cell_low = cells / GRID_SIZE * 2.0 - 1.0
-        self.cell_high = (cells + 1.0) / GRID_SIZE * 2.0 - 1.0
-        self.family = family
+    def __init__(self, low: torch.Tensor, high: torch.Tensor, cell_low: torch.Tensor, cell_high: torch.Tensor) -> None:
+        super().__init__(low, high)
+        self.cell_low, self.cell_high = cell_low.float(), cell_high.float()
+
+    def is_free(self, points: torch.Tensor) -> torch.Tensor:
+        """``[n]``: whether each of ``points [n, 2]`` lies in a free cell."""
+        lo, hi = self.cell_low.to(points.device), self.cell_high.to(points.device)
+        return ((points[:, None] >= lo[None]) & (points[:, None] <= hi[None])).all(-1).any(-1)
 
     def project(self, goals: torch.Tensor) -> torch.Tensor:
         flat = goals.reshape(-1, 2)
         lo, hi = self.cell_low.to(flat.device), self.cell_high.to(flat.device)
         inside = torch.maximum(torch.minimum(flat[:, None], hi[None]), lo[None])  # [n, F, 2] nearest point per cell
         nearest = (inside - flat[:, None]).pow(2).sum(-1).argmin(-1)  # [n]
-        # a margin keeps projected goals strictly inside the cell (cell_index of the border is the wall's)
+        # a margin keeps projected goals strictly inside the cell (for the mazes, a border point is the wall's)
         margin = 1e-4
         chosen = inside[torch.arange(flat.shape[0], device=flat.device), nearest]
         chosen = torch.maximum(torch.minimum(chosen, hi[nearest] - margin), lo[nearest] + margin)
-        free = self.family.is_free(flat)
-        return torch.where(free[:, None], flat, chosen).reshape(goals.shape)
+        return torch.where(self.is_free(flat)[:, None], flat, chosen).reshape(goals.shape)
+
+
+class MazeGoalSpace(CellGoalSpace):
+    """The maze's extent ``[-1, 1]^2``; points inside walls go to the nearest point of a free cell."""
+
+    def __init__(self, family) -> None:
+        from vds_torchrl.envs.maze import GRID_SIZE
+
+        cells = family.free_cells.to(torch.float32)  # [F, 2] (row, col)
+        # free cell c covers [c / G * 2 - 1, (c + 1) / G * 2 - 1] per axis, in the same (row, col) order as goals
+        super().__init__(
+            torch.full((2,), -1.0),
+            torch.full((2,), 1.0),
+            cells / GRID_SIZE * 2.0 - 1.0,
+            (cells + 1.0) / GRID_SIZE * 2.0 - 1.0,
+        )
+        self.family = family
+
+    def is_free(self, points: torch.Tensor) -> torch.Tensor:
+        return self.family.is_free(points)  # the maze's own cell lookup: what its dynamics use

@@ -15,9 +15,10 @@ from vds_torchrl.registry import Registry
 
 
 class EnvFamily(str, Enum):
-    """How an env is built: gymnasium-robotics simulators, or the batched torch mazes."""
+    """How an env is built: gymnasium-robotics simulators (Fetch/Hand, the Ant mazes), or the batched torch mazes."""
 
     robotics = "robotics"
+    ant_maze = "ant_maze"
     maze = "maze"
 
 
@@ -31,7 +32,7 @@ class EnvSpec:
     max_episode_steps: int  # T of the paper's setup
     n_cycles: int  # cycles per epoch (Baselines: 10 for FetchReach and the mazes)
     n_epochs: int  # default training length
-    group: str  # panel group of the paper (fetch, hand, maze)
+    group: str  # panel group of the paper (fetch, hand, maze, ant)
 
 
 ENVS: Registry[EnvSpec] = Registry("env", "env")
@@ -41,7 +42,7 @@ def _add(name: str, env_id: str, family: EnvFamily, t: int, n_cycles: int, n_epo
     ENVS.register(name, EnvSpec(name, env_id, family, t, n_cycles, n_epochs, group))
 
 
-_R, _M = EnvFamily.robotics, EnvFamily.maze
+_R, _M, _A = EnvFamily.robotics, EnvFamily.maze, EnvFamily.ant_maze
 _add("fetch_reach", "FetchReach-v4", _R, 50, 10, 5, "fetch")
 _add("fetch_push", "FetchPush-v4", _R, 50, 50, 50, "fetch")
 _add("fetch_pick_and_place", "FetchPickAndPlace-v4", _R, 50, 50, 50, "fetch")
@@ -58,6 +59,10 @@ _add("hand_manipulate_pen_rotate", "HandManipulatePenRotate-v1", _R, 100, 50, 50
 _add("maze_a", "vds_torchrl/MazeA-v0", _M, 50, 10, 50, "maze")
 _add("maze_b", "vds_torchrl/MazeB-v0", _M, 50, 10, 50, "maze")
 _add("maze_c", "vds_torchrl/MazeC-v0", _M, 50, 10, 50, "maze")
+# T = 500 (gymnasium's limit is 700): the U-maze's farthest goal is ~24 m of corridor from the start, 480 steps
+# of dt = 0.05 s at 1 m/s; an epoch is 10 cycles x 2 envs x 500 = 10k env steps, 30 epochs = 300k (issue 16)
+_add("ant_umaze", "AntMaze_UMaze-v5", _A, 500, 10, 30, "ant")
+_add("ant_open", "AntMaze_Open-v5", _A, 500, 10, 30, "ant")
 
 
 def spec_for_id(env_id: str) -> EnvSpec:

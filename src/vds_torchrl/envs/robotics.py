@@ -67,17 +67,15 @@ class RoboticsGoalEnv(EnvBase):
         keys: GoalKeys = DEFAULT_KEYS,
         batched: bool = True,
     ) -> None:
-        from vds_torchrl.envs.families import family_from_gym_env
-
         if not batched and num_envs != 1:
             raise ValueError("an unbatched RoboticsGoalEnv holds exactly one simulator (num_envs=1)")
 
         _register_robotics()
-        made = [gym.make(env_id) for _ in range(num_envs)]
+        made = [self._make_simulator(env_id) for _ in range(num_envs)]
         self._sims = [m.unwrapped for m in made]
         self.env_id = env_id
         self.max_episode_steps = int(max_episode_steps or made[0].spec.max_episode_steps)
-        self.family: GoalFamily = family_from_gym_env(self._sims[0])
+        self.family: GoalFamily = self._make_family(self._sims[0])
         self.keys = keys
         # unbatched (batch_size []) is the worker-process form: ParallelEnv stacks workers to [num_envs]
         super().__init__(device=device, batch_size=torch.Size([num_envs] if batched else []))
@@ -122,6 +120,42 @@ class RoboticsGoalEnv(EnvBase):
         # generator, so two unseeded envs never share one
         self._candidate_rng = np.random.default_rng()
 
+    # ---- simulator hooks: what differs between families of gymnasium-robotics envs (the Ant mazes override them)
+    def _make_simulator(self, env_id: str) -> gym.Env:
+        return gym.make(env_id)
+
+    def _make_family(self, sim) -> GoalFamily:
+        from vds_torchrl.envs.families import family_from_gym_env
+
+        return family_from_gym_env(sim)
+
+    def _set_simulator_goal(self, sim, goal: np.ndarray) -> None:
+        sim.goal = goal.copy()
+
+    def _reset_simulator(self, sim) -> dict:
+        return sim.reset()[0]
+
+    def _current_obs(self, sim) -> dict:
+        return sim._get_obs()
+
+    def _step_reward_success(self, reward: float, info: dict) -> tuple[float, bool]:
+        """The project's reward (-1 unless success, 0 at success) and success flag of one step."""
+        return reward, bool(info["is_success"])
+
+    def _is_success(self, sim, obs: dict) -> bool:
+        return bool(sim._is_success(obs["achieved_goal"], obs["desired_goal"]))
+
+    def _sample_simulator_goals(self, sim, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``[n, goal_dim]`` goals of ``sim``'s own distribution, drawn from ``rng`` (never the sim's stream)."""
+        if hasattr(sim, "initial_gripper_xpos") and hasattr(sim, "target_range"):
+            return _fetch_goals(sim, n, rng)
+        saved = sim._np_random
+        sim._np_random = rng
+        try:
+            return np.stack([sim._sample_goal() for _ in range(n)])
+        finally:
+            sim._np_random = saved
+
     @property
     def num_envs(self) -> int:
         return len(self._sims)
@@ -150,11 +184,10 @@ class RoboticsGoalEnv(EnvBase):
         goals = tensordict.get(k.desired_goal).detach().cpu().reshape(self.num_envs, -1).numpy().astype(np.float64)
         obs, rewards, success = [], np.empty(self.num_envs, np.float32), np.empty(self.num_envs, bool)
         for i, sim in enumerate(self._sims):
-            sim.goal = goals[i].copy()  # goal-override contract (see module docstring)
+            self._set_simulator_goal(sim, goals[i])  # goal-override contract (see module docstring)
             o, r, _, _, info = sim.step(actions[i])
             obs.append(o)
-            rewards[i] = r
-            success[i] = bool(info["is_success"])
+            rewards[i], success[i] = self._step_reward_success(r, info)
         self._elapsed += 1
         truncated = torch.from_numpy(self._elapsed >= self.max_episode_steps).view(*self.batch_size, 1)
         truncated = truncated.to(self.device)
@@ -173,14 +206,12 @@ class RoboticsGoalEnv(EnvBase):
         obs = []
         for i, sim in enumerate(self._sims):
             if mask is None or mask[i]:
-                o, _ = sim.reset()
+                o = self._reset_simulator(sim)
                 self._elapsed[i] = 0
             else:  # partial reset: the others report where they are
-                o = sim._get_obs()
+                o = self._current_obs(sim)
             obs.append(o)
-        success = np.array(
-            [bool(sim._is_success(o["achieved_goal"], o["desired_goal"])) for sim, o in zip(self._sims, obs)]
-        )
+        success = np.array([self._is_success(sim, o) for sim, o in zip(self._sims, obs)])
         out = self._obs_td(obs, success)
         zeros = torch.zeros(*self.batch_size, 1, dtype=torch.bool, device=self.device)
         out[k.done], out[k.terminated], out[k.truncated] = zeros, zeros.clone(), zeros.clone()
@@ -200,18 +231,8 @@ class RoboticsGoalEnv(EnvBase):
         separate random stream swapped in so proposing never shifts the env's goal sequence.
         """
         out = np.empty((self.num_envs, n, self.goal_dim), dtype=np.float64)
-        rng = self._candidate_rng
         for i, sim in enumerate(self._sims):
-            if hasattr(sim, "initial_gripper_xpos") and hasattr(sim, "target_range"):
-                out[i] = _fetch_goals(sim, n, rng)
-            else:
-                saved = sim._np_random
-                sim._np_random = rng
-                try:
-                    for j in range(n):
-                        out[i, j] = sim._sample_goal()
-                finally:
-                    sim._np_random = saved
+            out[i] = self._sample_simulator_goals(sim, n, self._candidate_rng)
         return torch.from_numpy(out.astype(np.float32)).reshape(*self.batch_size, n, -1).to(self.device)
 
     def goal_space(self):

@@ -45,7 +45,9 @@ def _worker_env(env_id: str, *, parent_pid: int, **kwargs) -> RoboticsGoalEnv:
     if os.getpid() != parent_pid:  # torchrl also builds one env in the parent, for the specs
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    return RoboticsGoalEnv(env_id, **kwargs)
+    from vds_torchrl.envs.factory import simulator_env_class
+
+    return simulator_env_class(env_id)(env_id, **kwargs)
 
 
 class WorkerGoalEnv(ParallelEnv):
