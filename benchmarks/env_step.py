@@ -8,6 +8,8 @@ whole ``env.rollout(T)`` calls (the reset included, as in training):
 - ``torchrl_serial``: torchrl ``SerialEnv`` over ``GymEnv`` (what a torchrl user would write);
 - ``workers``: :class:`WorkerGoalEnv` (``env.workers=true``: torchrl ``ParallelEnv`` workers);
 - ``torchrl_parallel``: torchrl ``ParallelEnv`` over ``GymEnv``;
+- Ant mazes (issue 16): ``raw`` against ``ours`` (:class:`AntMazeGoalEnv`) on ``AntMaze_UMaze-v5`` and
+  ``AntMaze_Open-v5``, episodes of the registry's T = 500 from the fixed start cell (target: ours >= 0.8 raw);
 - ``collector`` against ``rollout``: the trainer's :class:`EpisodeCollector` (torchrl ``Collector``,
   one batch = one episode per env) against ``env.rollout(T, policy)``, the collection path it
   replaced, on the same env and random policy, timed in alternating rounds.
@@ -22,7 +24,8 @@ Writes ``benchmarks/results/env_step.json`` (``--quick``: ``env_step.quick.json`
 ``ratio_vs_torchrl_serial``, ``workers_steps_per_s``, ``torchrl_parallel_steps_per_s``,
 ``ratio_workers_vs_torchrl_parallel``, ``raw_steps_per_s``, ``ratio_vs_raw``,
 ``collector_steps_per_s``, ``rollout_steps_per_s``, ``collector_overhead`` = rollout / collector - 1;
-the architecture issue's limit is 5%).
+the architecture issue's limit is 5%; per Ant maze ``<name>_raw_steps_per_s``, ``<name>_ours_steps_per_s``,
+``<name>_ratio_vs_raw`` for ``ant_umaze`` and ``ant_open``).
 """
 
 from __future__ import annotations
@@ -36,6 +39,8 @@ import numpy as np
 import torch
 
 from _common import machine_info, results_path, write_result
+from vds_torchrl.envs.ant_maze import START_CELLS, AntMazeGoalEnv
+from vds_torchrl.envs.registry import ENVS
 from vds_torchrl.envs.robotics import RoboticsGoalEnv, _register_robotics
 from vds_torchrl.envs.workers import WorkerGoalEnv
 
@@ -50,12 +55,12 @@ def _gym_env():
     return GymEnv(ENV_ID)
 
 
-def time_rollouts(env, episodes: int) -> float:
-    """Env steps per second over ``episodes`` rollouts of ``T`` steps (after one warm-up rollout)."""
-    env.rollout(T, break_when_any_done=False)
+def time_rollouts(env, episodes: int, t: int = T) -> float:
+    """Env steps per second over ``episodes`` rollouts of ``t`` steps (after one warm-up rollout)."""
+    env.rollout(t, break_when_any_done=False)
     t0 = time.perf_counter()
     for _ in range(episodes):
-        td = env.rollout(T, break_when_any_done=False)
+        td = env.rollout(t, break_when_any_done=False)
     dt = time.perf_counter() - t0
     return episodes * td.numel() / dt
 
@@ -90,20 +95,38 @@ def time_collector_vs_rollout(num_envs: int, episodes: int, rounds: int = 5) -> 
     return steps / spent["collector"], steps / spent["rollout"]
 
 
-def time_raw(num_envs: int, episodes: int) -> float:
+def time_raw(num_envs: int, episodes: int, env_id: str = ENV_ID, t: int = T, **make_kwargs) -> float:
+    """A plain loop over unwrapped gymnasium envs (random actions); Ant mazes reset in their start cell."""
     _register_robotics()
-    envs = [gym.make(ENV_ID).unwrapped for _ in range(num_envs)]
+    envs = [gym.make(env_id, **make_kwargs).unwrapped for _ in range(num_envs)]
+    options = {"reset_cell": np.asarray(START_CELLS[env_id])} if env_id in START_CELLS else None
     rng = np.random.default_rng(0)
+    act_dim = envs[0].action_space.shape[0]
     for i, e in enumerate(envs):
         e.reset(seed=i)
     t0 = time.perf_counter()
     for _ in range(episodes):
         for e in envs:
-            e.reset()
-        for _ in range(T):
+            e.reset(options=options)
+        for _ in range(t):
             for e in envs:
-                e.step(rng.uniform(-1, 1, 4))
-    return episodes * T * num_envs / (time.perf_counter() - t0)
+                e.step(rng.uniform(-1, 1, act_dim))
+    return episodes * t * num_envs / (time.perf_counter() - t0)
+
+
+def time_ant_mazes(num_envs: int, episodes: int) -> dict[str, float]:
+    """Raw gymnasium loop against :class:`AntMazeGoalEnv` on both Ant mazes, T of the registry."""
+    out = {}
+    for name in ("ant_umaze", "ant_open"):
+        spec = ENVS[name]
+        kwargs = {"continuing_task": True, "reset_target": False}
+        out[f"{name}_raw_steps_per_s"] = time_raw(num_envs, episodes, spec.id, spec.max_episode_steps, **kwargs)
+        ours = AntMazeGoalEnv(spec.id, num_envs=num_envs, max_episode_steps=spec.max_episode_steps)
+        ours.set_seed(0)
+        out[f"{name}_ours_steps_per_s"] = time_rollouts(ours, episodes, spec.max_episode_steps)
+        ours.close()
+        out[f"{name}_ratio_vs_raw"] = out[f"{name}_ours_steps_per_s"] / out[f"{name}_raw_steps_per_s"]
+    return out
 
 
 def main() -> None:
@@ -137,6 +160,7 @@ def main() -> None:
     result["torchrl_parallel_steps_per_s"] = time_rollouts(parallel, episodes)
     parallel.close()
 
+    result.update(time_ant_mazes(n, 1 if args.quick else 3))
     result["collector_steps_per_s"], result["rollout_steps_per_s"] = time_collector_vs_rollout(n, 2 * episodes)
     result["collector_overhead"] = result["rollout_steps_per_s"] / result["collector_steps_per_s"] - 1.0
     result["ratio_vs_torchrl_serial"] = result["ours_steps_per_s"] / result["torchrl_serial_steps_per_s"]
@@ -151,6 +175,11 @@ def main() -> None:
         f"ours / raw loop {result['ratio_vs_raw']:.2f}; "
         f"collector vs env.rollout: {100 * result['collector_overhead']:+.1f}% time (limit +5%)"
     )
+    for name in ("ant_umaze", "ant_open"):
+        print(
+            f"  {name}: raw {result[f'{name}_raw_steps_per_s']:.0f}, ours {result[f'{name}_ours_steps_per_s']:.0f} "
+            f"env-steps/s, ours / raw {result[f'{name}_ratio_vs_raw']:.2f} (target >= 0.8)"
+        )
     write_result(result, results_path("env_step", args.quick, args.out), args.quick)
 
 

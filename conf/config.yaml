@@ -7,9 +7,9 @@ defaults:
   - logger: csv  # metrics.jsonl + CSV files; wandb | none (conf/logger/)
   - trainer: default  # the epoch/cycle schedule (conf/trainer/)
   - viz: default  # goal-space figures, off by default (conf/viz/)
-  - _self_  # before debug/experiment, so those can override seed, device and hydra.* too
-  - debug: null  # debug=smoke shrinks a run to seconds (conf/debug/)
+  - _self_  # before experiment/debug, so those can override seed, device and hydra.* too
   - experiment: null  # a paper figure or ablation sweep (conf/experiment/)
+  - debug: null  # debug=smoke shrinks a run to seconds (conf/debug/), an experiment's too: it comes last
 
 seed: 0  # seeds torch, numpy, python and the envs (>= 0)
 device: auto  # auto (CUDA when present) | cpu | cuda

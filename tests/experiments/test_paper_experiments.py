@@ -83,3 +83,20 @@ def test_paper_baselines_sweeps_every_curriculum_on_the_mazes():
         job = compose_hydra(["experiment=paper_baselines", "env=maze_b", f"curriculum={curriculum}"])
         assert job.curriculum.method == curriculum and job.logger.group == f"paper_baselines-maze_b-{curriculum}"
     assert compose_hydra(["experiment=paper_baselines", "curriculum=alp_gmm"]).curriculum.fit_every == 250
+
+
+def test_paper_ant_sweeps_vds_her_and_goal_gan_on_both_ant_mazes():
+    jobs, cfg = sweep_jobs("paper_ant")
+    assert len(jobs) == 2 * 3 * 5
+    assert sorted({j["env"] for j in jobs}) == ["ant_open", "ant_umaze"]
+    assert {j["curriculum"] for j in jobs} == {"vds", "uniform", "goal_gan"}
+    assert {j["seed"] for j in jobs} == {str(s) for s in range(5)}
+    job = compose_hydra(["experiment=paper_ant", "env=ant_open", "curriculum=goal_gan", "seed=1"])
+    assert job.env.id == "AntMaze_Open-v5" and job.env.max_episode_steps == 500 and job.curriculum.method == "goal_gan"
+    # Baselines' updates per env step (40 per 100) and per target update (40) at T = 500
+    steps_per_cycle = job.env.num_envs * job.env.max_episode_steps
+    assert job.algo.n_batches / steps_per_cycle == 0.4 and job.algo.target_update_every == 40
+    assert job.trainer.n_epochs * job.trainer.n_cycles * steps_per_cycle == 300_000
+    assert job.logger.group == "paper_ant-ant_open-goal_gan"
+    smoke = compose_hydra(["experiment=paper_ant", "debug=smoke"])
+    assert smoke.trainer.n_epochs == 1 and smoke.algo.n_batches == 2  # debug=smoke still shrinks the run
