@@ -1,4 +1,4 @@
-"""nox sessions: tests (default suite), slow (learning checks), lint, bench."""
+"""nox sessions: tests (default suite), slow (learning checks), lint, bench, reproduce."""
 
 from __future__ import annotations
 
@@ -54,3 +54,10 @@ def bench(session: nox.Session) -> None:
         path = f"benchmarks/{script}.py"
         if os.path.exists(path):
             session.run("python", path, *quick, env={"RL_WARNINGS": "0"})
+
+
+@nox.session
+def reproduce(session: nox.Session) -> None:
+    """Run (or resume) a results stage and regenerate its page: `nox -s reproduce -- <stage> [--jobs 2]`."""
+    session.install(*INSTALL)
+    session.run("vds-reproduce", *session.posargs, env={"RL_WARNINGS": "0", "OMP_NUM_THREADS": "1"})

@@ -62,7 +62,7 @@ def sweep(tmp_path):
 
 
 def test_table_equals_hand_computation(sweep, capsys):
-    assert pr.main([str(sweep), "--n-boot", "500"]) == 0
+    assert pr.main([str(sweep), "--n-boot", "500", "--stats-reps", "50"]) == 0
     out = sweep / "plots"
     rows = read_summary(out)
     assert set(rows) == {"VDS+HER", "HER"}
@@ -102,7 +102,7 @@ def test_runs_of_unequal_length_use_common_steps(tmp_path, capsys):
     root = tmp_path / "sweep"
     make_run(root, "maze_a", "vds", 0, [0.0, 0.5, 1.0, 1.0])
     make_run(root, "maze_a", "vds", 1, [0.5, 0.5, 0.5], steps=STEPS[:3])  # still running
-    assert pr.main([str(root), "--out", str(tmp_path / "o")]) == 0
+    assert pr.main([str(root), "--out", str(tmp_path / "o"), "--stats-reps", "50"]) == 0
     row = read_summary(tmp_path / "o")["VDS+HER"]
     assert row["final_env_steps"] == "300" and float(row["final_success"]) == pytest.approx(0.75)
     assert "common to all 2" in capsys.readouterr().err
@@ -135,13 +135,13 @@ def test_swept_overrides_become_lines_and_line_keys(tmp_path):
         overrides=["curriculum.ensemble_size=2", "trainer.n_epochs=2", "viz.every=10"],
         subdir="fetch_push/vds_noher/seed=0",
     )
-    assert pr.main([str(root), "--out", str(tmp_path / "a")]) == 0
+    assert pr.main([str(root), "--out", str(tmp_path / "a"), "--stats-reps", "50"]) == 0
     rows = read_summary(tmp_path / "a")
     # the constant override (trainer.n_epochs), hydra.* and viz.* are not part of the line label
     assert set(rows) == {"VDS+HER ensemble_size=2", "VDS+HER ensemble_size=5", "VDS ensemble_size=2"}
     assert rows["VDS+HER ensemble_size=5"]["seeds"] == "2" and rows["VDS+HER ensemble_size=5"]["task"] == "FetchPush"
     assert float(rows["VDS+HER ensemble_size=5"]["final_success"]) == pytest.approx(1.0)
-    assert pr.main([str(root), "--out", str(tmp_path / "b"), "--line", "algo.her.enabled"]) == 0
+    assert pr.main([str(root), "--out", str(tmp_path / "b"), "--line", "algo.her.enabled", "--stats-reps", "50"]) == 0
     assert set(read_summary(tmp_path / "b")) == {"enabled=True", "enabled=False"}
 
 
@@ -161,9 +161,12 @@ def test_tasks_follow_the_env_registry(tmp_path):
     }
     for env, env_id in envs.items():
         make_run(root, env, "vds", 0, [0.5, 0.5], steps=[10, 20], env_id=env_id)
-    assert pr.main([str(root), "--out", str(tmp_path / "o"), "--n-boot", "10", "--formats", "png"]) == 0
+    assert (
+        pr.main([str(root), "--out", str(tmp_path / "o"), "--n-boot", "10", "--formats", "png", "--stats-reps", "50"])
+        == 0
+    )
     with (tmp_path / "o" / "summary.csv").open() as f:
-        order = [row["env"] for row in csv.DictReader(f)]
+        order = [row["env"] for row in csv.DictReader(f) if row["task"] != "aggregate"]  # then the aggregate rows
     assert order == [
         "fetch_reach",
         "fetch_push",
@@ -202,7 +205,7 @@ def test_metric_helpers():
 def test_smoothing_is_a_trailing_mean_per_run(sweep):
     assert np.allclose(pr.trailing_mean(np.array([0.0, 1.0, 2.0, 3.0]), 2), [0.0, 0.5, 1.5, 2.5])
     assert np.array_equal(pr.trailing_mean(np.array([0.2, 0.4]), 1), [0.2, 0.4])
-    assert pr.main([str(sweep), "--n-boot", "200", "--smooth", "2"]) == 0
+    assert pr.main([str(sweep), "--n-boot", "200", "--smooth", "2", "--stats-reps", "50"]) == 0
     rows = read_summary(sweep / "plots")
     # VDS seeds' last two points: (0.75, 1), (0.75, 1), (1, 0.75) -> 0.875 each
     assert float(rows["VDS+HER"]["final_success"]) == pytest.approx(0.875)

@@ -11,11 +11,17 @@ into ``--out`` (default ``<first sweep>/plots``):
 * ``summary.csv`` / ``summary.md``: per env x method the seed count, final success (with its
   bootstrap CI), the normalised area under the mean curve and the env steps at which the
   mean curve first reaches 0.5 and 0.9;
-* ``curves.csv``: the plotted mean and band, point by point.
+* ``curves.csv``: the plotted mean and band, point by point;
+* with the statistics (default; ``--no-stats`` skips them, ``--stats-reps`` sets their
+  bootstrap): ``summary.*`` gain, for final success and (``auc_`` prefix) the AUC, the
+  interquartile mean and the mean with 95 % stratified-bootstrap CIs and the probability of
+  improvement P(VDS > X) with its CI (columns :data:`~vds_torchrl.viz.statistics.STAT_FIELDS`),
+  plus ``aggregate`` rows over the tasks; ``performance_profile.png`` / ``.pdf``: rliable's
+  performance profile of final success.
 
 The loading, the aggregation over seeds and the summary numbers, with their definitions,
-are :mod:`vds_torchrl.viz.results`; this module draws the figure, writes the tables and is
-the command line.
+are :mod:`vds_torchrl.viz.results`, the rliable statistics :mod:`vds_torchrl.viz.statistics`;
+this module draws the figure, writes the tables and is the command line.
 
 No wandb, no torch: it runs anywhere the sweep folder is, e.g. on a login node.
 """
@@ -50,6 +56,14 @@ from vds_torchrl.viz.results import (
     summary_rows,
     task_sort_key,
     trailing_mean,
+)
+from vds_torchrl.viz.statistics import (
+    AGGREGATE,
+    Statistics,
+    compute_statistics,
+    performance_profile_figure,
+    scores_from_curves,
+    with_statistics,
 )
 
 __all__ = [
@@ -104,6 +118,7 @@ def write_tables(
     metric: str,
     ci: float,
     smooth: int = 1,
+    stats: Statistics | None = None,
 ) -> list[Path]:
     """``summary.csv``, ``summary.md`` and ``curves.csv``; returns their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -114,7 +129,7 @@ def write_tables(
         w.writeheader()
         for row in rows:
             w.writerow({k: ("" if v is None else v) for k, v in row.items()})
-    paths[1].write_text(markdown_table(rows, thresholds, metric, ci, smooth))
+    paths[1].write_text(markdown_table(rows, thresholds, metric, ci, smooth, stats))
     with paths[2].open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["env", "method", "env_steps", "mean", "ci_low", "ci_high", "n_runs"])
@@ -130,19 +145,29 @@ def markdown_table(
     metric: str = "eval/success_rate",
     ci: float = 95.0,
     smooth: int = 1,
+    stats: Statistics | None = None,
 ) -> str:
-    """The summary as a GitHub markdown table."""
+    """The summary as a GitHub markdown table; with ``stats`` (rows from ``with_statistics``), their columns too."""
     head = ["task", "method", "seeds", f"final {metric} [{ci:g}% CI]", "AUC", *(f"steps to {t:g}" for t in thresholds)]
+    ref = stats.reference if stats is not None else None
+    if stats is not None:
+        head += ["IQM final", "IQM AUC"] + ([f"P({ref} > X) final", f"P({ref} > X) AUC"] if ref else [])
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * len(head)) + "|"]
     for r in rows:
+        agg = r["task"] == AGGREGATE
+        # an aggregate's final CI is the stratified bootstrap of the mean over tasks; it has no steps to x
+        low, high = (r["mean_ci_low"], r["mean_ci_high"]) if agg else (r["final_ci_low"], r["final_ci_high"])
         cells = [
             r["task"],
             r["method"],
             str(r["seeds"]),
-            f"{r['final_success']:.3f} [{r['final_ci_low']:.3f}, {r['final_ci_high']:.3f}]",
+            f"{r['final_success']:.3f} [{low:.3f}, {high:.3f}]",
             f"{r['auc']:.3f}",
         ]
-        cells += ["—" if r[steps_column(t)] is None else f"{r[steps_column(t)]:,}" for t in thresholds]
+        cells += ["" if agg else "—" if r[steps_column(t)] is None else f"{r[steps_column(t)]:,}" for t in thresholds]
+        if stats is not None:
+            keys = ["iqm", "auc_iqm"] + (["p_improvement", "auc_p_improvement"] if ref else [])
+            cells += [_estimate_cell(r, k) for k in keys]
         lines.append("| " + " | ".join(cells) + " |")
     notes = [
         "final: the mean over seeds at the last common env_steps; AUC: trapezoid area of the mean curve over "
@@ -151,7 +176,27 @@ def markdown_table(
     ]
     if smooth > 1:
         notes.append(f"Each run's curve is a trailing mean over {smooth} evaluations before seeds are aggregated.")
+    if stats is not None:
+        notes.append(
+            f"IQM: interquartile mean (25% trimmed) of the runs' final success / AUC; [{ci:g}% stratified-bootstrap "
+            "CI] (rliable, runs resampled within tasks); "
+            + (
+                f"P({ref} > X): probability that a run of {ref} beats a run of X on a task, averaged over tasks; "
+                if ref
+                else ""
+            )
+            + f"{AGGREGATE}: over all tasks, one score matrix [seeds, tasks] per method"
+            + (" (P: over the tasks both methods were run on)." if ref else ".")
+        )
+        notes += [f"{n[0].upper()}{n[1:]}." for n in stats.notes]
     return "\n".join(lines) + "\n\n" + "\n".join(notes) + "\n"
+
+
+def _estimate_cell(row: dict, key: str) -> str:
+    """``0.52 [0.41, 0.63]``: the estimate and its CI; empty where there is none (the reference's own P)."""
+    if row.get(key) is None:
+        return ""
+    return f"{row[key]:.2f} [{row[key + '_ci_low']:.2f}, {row[key + '_ci_high']:.2f}]"
 
 
 def plot_curves(
@@ -251,6 +296,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--boot-seed", type=int, default=0, help="seed of the bootstrap (default: 0)")
     p.add_argument("--formats", nargs="+", default=["png", "pdf"], help="figure formats (default: png pdf)")
     p.add_argument(
+        "--stats-reps",
+        type=int,
+        default=2000,
+        metavar="N",
+        help="stratified-bootstrap resamples of the rliable statistics (IQM, P(improvement), profile; default: 2000)",
+    )
+    p.add_argument(
+        "--reference",
+        default=None,
+        metavar="METHOD",
+        help="method of P(METHOD > X): a line label (VDS+HER) or a curriculum (vds); default: vds, else vds_light",
+    )
+    p.add_argument(
+        "--no-stats",
+        action="store_true",
+        help="skip the rliable statistics: no IQM / P(improvement) columns, no aggregate rows, no profile",
+    )
+    p.add_argument(
         "--smooth",
         type=int,
         default=1,
@@ -279,6 +342,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.smooth < 1:
         print(f"vds-plot: --smooth must be >= 1, got {args.smooth}", file=sys.stderr)
         return 2
+    if args.stats_reps < 1:
+        print(f"vds-plot: --stats-reps must be >= 1, got {args.stats_reps}", file=sys.stderr)
+        return 2
     for run in runs:
         run.values = trailing_mean(run.values, args.smooth)
     assign_lines(runs, args.line)
@@ -295,9 +361,29 @@ def main(argv: list[str] | None = None) -> int:
     written = plot_curves(
         curves, out_dir / args.metric.replace("/", "_"), args.metric, args.x, tuple(args.formats), args.ci
     )
-    written += write_tables(rows, curves, out_dir, thresholds, args.metric, args.ci, args.smooth)
+    stats = None
+    if not args.no_stats:
+        scores = scores_from_curves(curves)
+        titles = {c.env: c.env_title for c in curves}
+        try:
+            stats = compute_statistics(scores, args.reference, args.stats_reps, args.ci, args.boot_seed, titles)
+        except (ImportError, ValueError) as e:  # rliable missing, unknown --reference
+            print(f"vds-plot: {e}", file=sys.stderr)
+            return 2
+        rows = with_statistics(rows, stats)
+        written += performance_profile_figure(
+            scores,
+            out_dir / "performance_profile",
+            tuple(args.formats),
+            METHOD_COLORS,
+            args.stats_reps,
+            args.ci,
+            args.boot_seed,
+            args.metric,
+        )
+    written += write_tables(rows, curves, out_dir, thresholds, args.metric, args.ci, args.smooth, stats)
     print(f"vds-plot: {len(runs)} runs, {len(curves)} curves in {len({c.env for c in curves})} panels")
-    print(markdown_table(rows, thresholds, args.metric, args.ci, args.smooth))
+    print(markdown_table(rows, thresholds, args.metric, args.ci, args.smooth, stats))
     for path in written:
         print(f"vds-plot: wrote {path}")
     return 0

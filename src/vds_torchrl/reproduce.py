@@ -1,0 +1,232 @@
+"""``vds-reproduce <stage>``: run (or resume) one results stage, then regenerate its results page.
+
+A stage is a fixed set of ``vds-train -m`` sweeps writing into ``docs/results/<stage>/runs``.
+One command:
+
+1. runs every sweep with ``resume=auto``, so a second call continues each run from its
+   checkpoint (finished runs print "nothing left to train" and cost nothing);
+2. ``vds-plot``: curves with bands, ``summary.md``/``summary.csv`` with the rliable statistics
+   and the performance profile in ``docs/results/<stage>/plots``;
+3. copies the goal-space figures of seed 0 of each (env, curriculum) at three points of
+   training (first, middle, last written) into ``docs/results/<stage>/figures``;
+4. writes the stage's table between ``<!-- vds-reproduce:<stage> -->`` markers of
+   ``docs/results/README.md`` (a new section at the end the first time).
+
+``--no-train`` only regenerates the page from the runs on disk; ``--override k=v`` is passed to
+every run (e.g. ``debug=smoke`` for a dry test of the pipeline). Compute is summed from the runs'
+``time/epoch_s`` (CPU-hours at one torch thread per run).
+
+    vds-reproduce curricula [--jobs 2] [--no-train] [--override trainer.n_epochs=60]
+    nox -s reproduce -- curricula
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vds_torchrl.errors import ConfigError
+from vds_torchrl.registry import Registry
+
+ZOO = "uniform,vds_light,alp_gmm,covar_gmm,riac,goal_gan,mega,omega"
+OTHERS = "alp_gmm,covar_gmm,riac,goal_gan,mega,omega"
+MAZES = ("experiment=paper_baselines", "env=maze_a,maze_b,maze_c")
+EPOCHS_500K = "trainer.n_epochs=100"  # Fetch: 50 cycles x 2 envs x 50 steps = 5k env steps per epoch
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One results page: its sweeps (``vds-train -m`` overrides each) and how it is drawn."""
+
+    title: str  # section title in docs/results/README.md
+    sweeps: tuple[tuple[str, ...], ...]  # one tuple of vds-train -m overrides per sweep
+    plot_args: tuple[str, ...] = ()  # extra vds-plot arguments
+    figures_every: int = 0  # viz.every of the runs (0: no goal-space figures)
+    notes: tuple[str, ...] = field(default_factory=tuple)  # printed above the table
+
+
+STAGES: Registry[Stage] = Registry("stage", "stage")
+STAGES.register(
+    "curricula",
+    Stage(
+        "Curriculum zoo on MazeA/B, 50k env steps (issue 14)",
+        (
+            (
+                "experiment=paper_baselines",
+                "env=maze_a,maze_b",
+                f"curriculum={ZOO}",
+                "seed=0,1,2",
+                "trainer.n_epochs=50",
+            ),
+        ),
+        figures_every=16,
+        notes=("VDS is `vds_light` (the released code's ensemble schedule); every curriculum on DDPG+HER.",),
+    ),
+)
+STAGES.register(
+    "mazes",
+    Stage(
+        "MazeA/B/C, 100k env steps, every curriculum (issue 17)",
+        (
+            (*MAZES, "curriculum=vds,uniform", "seed=0,1,2,3,4", "trainer.n_epochs=100"),
+            (*MAZES, f"curriculum={OTHERS}", "seed=0,1,2", "trainer.n_epochs=100"),
+        ),
+        figures_every=33,
+    ),
+)
+STAGES.register(
+    "fetch",
+    Stage(
+        "FetchPush and FetchPickAndPlace, 500k env steps (issue 17)",
+        (
+            ("experiment=paper_fetch", "env=fetch_push", "curriculum=vds_light,uniform", "seed=0,1,2,3,4", EPOCHS_500K),
+            (
+                "experiment=paper_fetch",
+                "env=fetch_pick_and_place",
+                "curriculum=vds_light,uniform",
+                "seed=0,1,2",
+                EPOCHS_500K,
+            ),
+        ),
+        plot_args=("--smooth", "5"),
+        notes=("VDS is `vds_light`: the paper preset's epoch is ~10x HER's here (benchmarks/vds_overhead.py).",),
+    ),
+)
+STAGES.register(
+    "ant",
+    Stage(
+        "Ant U-maze: VDS+HER, HER and GoalGAN, 300k env steps (issue 16)",
+        (("experiment=paper_ant", "env=ant_umaze", "curriculum=vds_light,uniform,goal_gan", "seed=0,1"),),
+        figures_every=10,
+        notes=("VDS is `vds_light`; T = 500, Baselines' updates per env step (conf/experiment/paper_ant.yaml).",),
+    ),
+)
+
+
+def train_command(sweep: tuple[str, ...], runs: Path, jobs: int, extra: list[str], figures_every: int) -> list[str]:
+    """The ``vds-train -m`` command line of one sweep (resumes every run from its checkpoint).
+
+    A key of ``extra`` replaces the sweep's own value of it (Hydra refuses a key given twice).
+    """
+    replaced = {o.split("=", 1)[0] for o in extra}
+    kept = [o for o in sweep if o.split("=", 1)[0] not in replaced]
+    cmd = [sys.executable, "-m", "vds_torchrl.cli", "-m", *kept]
+    defaults = ["resume=auto", "trainer.progress_bar=false", f"viz.every={figures_every}", f"hydra.sweep.dir={runs}"]
+    cmd += [o for o in defaults if o.split("=", 1)[0] not in replaced]
+    if jobs > 1:
+        cmd += ["hydra/launcher=parallel", f"hydra.launcher.n_jobs={jobs}"]
+    return cmd + list(extra)
+
+
+def copy_goal_figures(runs: Path, out: Path, points: int = 3) -> list[Path]:
+    """Seed 0's goal-space figures of every (env, curriculum): first, middle and last written."""
+    copied = []
+    for seed_dir in sorted(runs.glob("*/*/seed=0")):
+        figures = sorted((seed_dir / "figures").glob("goal_space_epoch*.png"))
+        if not figures:
+            continue
+        picks = sorted({0, len(figures) // 2, len(figures) - 1})[:points]
+        env, curriculum = seed_dir.parent.parent.name, seed_dir.parent.name
+        out.mkdir(parents=True, exist_ok=True)
+        for i in picks:
+            target = out / f"{env}_{curriculum}_{figures[i].stem.removeprefix('goal_space_')}.png"
+            shutil.copyfile(figures[i], target)
+            copied.append(target)
+    return copied
+
+
+def cpu_hours(runs: Path) -> float:
+    """Sum of every run's epoch wall times (one thread each: CPU-hours)."""
+    total = 0.0
+    for metrics in runs.glob("**/metrics.jsonl"):
+        for line in metrics.read_text().splitlines():
+            if line.strip():
+                total += float(json.loads(line).get("time/epoch_s", 0.0))
+    return total / 3600.0
+
+
+def update_readme(readme: Path, stage: str, section: str) -> None:
+    """Replace the stage's marked block of ``readme`` (append a new section if it has none)."""
+    begin, end = f"<!-- vds-reproduce:{stage} -->", f"<!-- /vds-reproduce:{stage} -->"
+    block = f"{begin}\n{section.strip()}\n{end}"
+    text = readme.read_text() if readme.exists() else "# Measured results\n"
+    if begin in text and end in text:
+        head, rest = text.split(begin, 1)
+        text = head + block + rest.split(end, 1)[1]
+    else:
+        text = text.rstrip() + "\n\n" + block + "\n"
+    readme.parent.mkdir(parents=True, exist_ok=True)
+    readme.write_text(text)
+
+
+def section_text(stage: str, spec: Stage, plots: Path, figures: list[Path], hours: float, root: Path) -> str:
+    """The README section of a stage: title, command, notes, compute, the summary table, figure links."""
+    summary = (plots / "summary.md").read_text().strip() if (plots / "summary.md").exists() else "(no runs yet)"
+    lines = [f"## {spec.title}", "", f"Regenerate: `vds-reproduce {stage}` (results in `{stage}/`).", ""]
+    lines += [*spec.notes, f"Compute so far: {hours:.1f} CPU-hours (sum of epoch wall times).", "", summary, ""]
+    curves = sorted(p.relative_to(root).as_posix() for p in plots.glob("*.png"))
+    lines += [f"![{Path(c).stem}]({c})" for c in curves]
+    if figures:
+        lines += [
+            "",
+            "Goal-space figures (seed 0): "
+            + ", ".join(f"[{p.stem}]({p.relative_to(root).as_posix()})" for p in figures),
+        ]
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="vds-reproduce", description=__doc__.split("\n\n")[0])
+    p.add_argument("stage", help=f"results stage: one of {', '.join(STAGES.names())}")
+    p.add_argument("--jobs", type=int, default=2, help="runs at a time (default 2: one per core)")
+    p.add_argument("--no-train", action="store_true", help="only regenerate the page from the runs on disk")
+    p.add_argument("--override", action="append", default=[], help="vds-train override for every run (repeatable)")
+    p.add_argument("--results", type=Path, default=Path("docs/results"), help="results root (default docs/results)")
+    p.add_argument("--stats-reps", type=int, default=2000, help="bootstrap resamples of the statistics")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``vds-reproduce``; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        spec = STAGES[args.stage]
+    except ConfigError as e:
+        print(f"vds-reproduce: error: {e}", file=sys.stderr)
+        return 2
+    if args.jobs < 1:
+        print(f"vds-reproduce: error: --jobs must be >= 1, got {args.jobs}", file=sys.stderr)
+        return 2
+    out = args.results / args.stage
+    runs, plots = out / "runs", out / "plots"
+    if not args.no_train:
+        for sweep in spec.sweeps:
+            cmd = train_command(sweep, runs, args.jobs, args.override, spec.figures_every)
+            print("vds-reproduce:", " ".join(cmd[2:]), flush=True)
+            if subprocess.run(cmd, check=False).returncode != 0:
+                print(
+                    f"vds-reproduce: error: a sweep of stage {args.stage} failed (see its log above)", file=sys.stderr
+                )
+                return 1
+    if not runs.exists():
+        print(f"vds-reproduce: error: no runs in {runs}; run without --no-train first", file=sys.stderr)
+        return 2
+    from vds_torchrl.viz.plot_results import main as plot_main
+
+    status = plot_main([str(runs), "--out", str(plots), "--stats-reps", str(args.stats_reps), *spec.plot_args])
+    if status != 0:
+        return status
+    figures = copy_goal_figures(runs, out / "figures")
+    readme = args.results / "README.md"
+    update_readme(readme, args.stage, section_text(args.stage, spec, plots, figures, cpu_hours(runs), args.results))
+    print(f"vds-reproduce: updated {readme} and {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

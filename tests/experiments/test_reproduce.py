@@ -1,0 +1,82 @@
+"""``vds-reproduce``: one command trains (or resumes) a stage's sweeps and regenerates its results page."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from vds_torchrl import reproduce
+from vds_torchrl.registry import Registry
+
+TINY_SWEEP = (
+    "env=maze_a",
+    "curriculum=uniform,vds_light",
+    "seed=0,1",
+    "debug=smoke",
+    "algo.hidden=16",
+    "env.max_episode_steps=5",
+    "trainer.n_epochs=2",
+    "curriculum.n_candidates=8",
+    "viz.grid=6",
+)
+
+
+@pytest.fixture
+def tiny_stage(monkeypatch):
+    stages = Registry("stage", "stage")
+    stages.register("tiny", reproduce.Stage("Tiny maze check", (TINY_SWEEP,), figures_every=1, notes=("A note.",)))
+    monkeypatch.setattr(reproduce, "STAGES", stages)
+    return stages
+
+
+def _epochs(runs):
+    return {
+        p.parent.relative_to(runs).as_posix(): len(p.read_text().splitlines()) for p in runs.glob("**/metrics.jsonl")
+    }
+
+
+def test_unknown_stage_and_bad_jobs_fail_in_one_line(capsys):
+    assert reproduce.main(["nope"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "choose one of curricula, mazes, fetch, ant" in err
+    assert reproduce.main(["curricula", "--jobs", "0"]) == 2
+    assert "--jobs must be >= 1" in capsys.readouterr().err
+
+
+def test_no_train_without_runs_says_what_to_do(tmp_path, tiny_stage, capsys):
+    assert reproduce.main(["tiny", "--no-train", "--results", str(tmp_path)]) == 2
+    assert "run without --no-train first" in capsys.readouterr().err
+
+
+def test_stage_trains_resumes_and_regenerates_its_page(tmp_path, tiny_stage):
+    readme = tmp_path / "README.md"
+    readme.write_text("# Measured results\n\nHand-written text stays.\n")
+    args = ["tiny", "--jobs", "1", "--results", str(tmp_path), "--stats-reps", "20"]
+    assert reproduce.main(args) == 0
+    runs = tmp_path / "tiny" / "runs"
+    epochs = _epochs(runs)
+    assert epochs == {f"maze_a/{c}/seed={s}": 2 for c in ("uniform", "vds_light") for s in (0, 1)}
+    summary = (tmp_path / "tiny" / "plots" / "summary.csv").read_text().splitlines()[0].split(",")
+    assert {"iqm", "iqm_ci_low", "iqm_ci_high", "p_improvement"} <= set(summary)
+    figures = sorted(p.name for p in (tmp_path / "tiny" / "figures").glob("*.png"))
+    assert figures == [f"maze_a_{c}_epoch{e:04d}.png" for c in ("uniform", "vds_light") for e in (1, 2)]
+    text = readme.read_text()
+    assert "Hand-written text stays." in text and "## Tiny maze check" in text and "A note." in text
+    assert text.count("<!-- vds-reproduce:tiny -->") == 1 and "IQM" in text
+    # a second call resumes: nothing is retrained, the block is replaced rather than appended
+    assert reproduce.main(args) == 0
+    assert _epochs(runs) == epochs
+    assert readme.read_text().count("<!-- vds-reproduce:tiny -->") == 1
+    # extending the budget continues every run from its checkpoint
+    assert reproduce.main([*args, "--override", "trainer.n_epochs=3", "--no-train"]) == 0  # page only
+    assert reproduce.main([*args, "--override", "trainer.n_epochs=3"]) == 0
+    assert set(_epochs(runs).values()) == {3}
+    first = json.loads((runs / "maze_a/uniform/seed=0/metrics.jsonl").read_text().splitlines()[0])
+    assert first["epoch"] == 1  # the run's history was kept, not restarted
+
+
+def test_override_replaces_the_sweeps_own_value(tmp_path):
+    cmd = reproduce.train_command(("env=maze_a", "trainer.n_epochs=50"), tmp_path, 2, ["trainer.n_epochs=1"], 16)
+    assert "trainer.n_epochs=1" in cmd and "trainer.n_epochs=50" not in cmd
+    assert "resume=auto" in cmd and "hydra.launcher.n_jobs=2" in cmd and f"hydra.sweep.dir={tmp_path}" in cmd
