@@ -33,7 +33,9 @@ def test_specs_and_dims(umaze, open_arena):
     for env in (umaze, open_arena):
         check_env_specs(env)
         td = env.reset()
-        assert td["observation"].shape == (2, 105) and td["desired_goal"].shape == (2, 2)
+        assert td["observation"].shape == (2, 107) and td["desired_goal"].shape == (2, 2)
+        # the policy sees where the Ant is: (x, y) first, then the env's 105-d observation (which lacks it)
+        assert torch.equal(td["observation"][:, :2], td["achieved_goal"])
         assert td["observation"].dtype == torch.float32 and td["is_success"].dtype == torch.bool
 
 

@@ -1,4 +1,4 @@
-"""Goal-space figures (paper Figure 4): the maps' values, the PNGs, the checkpoint command, wandb images."""
+"""Goal-space figures (paper Figure 4): the maps (mazes, Ant, Fetch), PNGs, the checkpoint command, wandb images."""
 
 from __future__ import annotations
 
@@ -18,8 +18,10 @@ from vds_torchrl.envs.maze import MazeEnv, cell_index
 from vds_torchrl.trainers import Trainer
 from vds_torchrl.trainers.metrics import MetricsSink
 from vds_torchrl.viz import heatmaps
+from vds_torchrl.viz.ant_goal_maps import ANT_MAX_GRID, ant_lattice
 from vds_torchrl.viz.callbacks import GoalFigures, run_callbacks
-from vds_torchrl.viz.heatmaps import fetch_goal_maps, main, maze_goal_maps, render_goal_figures
+from vds_torchrl.viz.goal_maps import preserved_rng
+from vds_torchrl.viz.heatmaps import ant_goal_maps, fetch_goal_maps, main, maze_goal_maps, render_goal_figures
 
 TINY = ["debug=smoke", "logger=none", "algo.hidden=32"]
 MAZE_VDS = [*TINY, "env=maze_a", "curriculum=vds", "viz.every=1", "viz.grid=9"]
@@ -249,6 +251,101 @@ def test_fetch_reach_top_down(tmp_path):
     assert maps.candidates.shape == (81, 3) and maps.q.shape == maps.probability.shape == (81,)
     assert maps.probability.sum() == pytest.approx(1.0, abs=1e-6)
     assert maps.recent_goals.shape == (4, 3)
+
+
+# ---------------------------------------------------------------------------- Ant mazes
+ANT = ["debug=smoke", "logger=none", "algo.hidden=16", "env.max_episode_steps=5", "viz.grid=6"]
+
+
+@pytest.fixture(scope="module")
+def ant_run(tmp_path_factory):
+    """One tiny ant_umaze VDS run (T = 5) with figures on, trained once for the module."""
+    run_dir = tmp_path_factory.mktemp("ant_vds")
+    cfg = compose([*ANT, "env=ant_umaze", "curriculum=vds", "viz.every=1"])
+    trainer = Trainer(cfg, run_dir, callbacks=run_callbacks(cfg))
+    trainer.train()
+    yield trainer, run_dir
+    trainer.close()
+
+
+def test_ant_training_writes_the_figure(ant_run, tmp_path):
+    trainer, run_dir = ant_run
+    png = run_dir / "figures" / "goal_space_epoch0001.png"
+    assert png.is_file()
+    image = read_png(png)
+    assert image.ndim == 3 and image.shape[1] > 2 * image.shape[0]  # three panels side by side
+    # the checkpoint command renders Ant run folders too
+    assert main([str(run_dir), "--out", str(tmp_path / "out"), "--grid", "6"]) == 0
+    assert (tmp_path / "out" / "goal_space_epoch0001.png").is_file()
+
+
+def test_ant_walls_masked_and_probability_sums_to_one(ant_run):
+    trainer = ant_run[0]
+    maps = ant_goal_maps(trainer, grid=6)
+    assert maps.free.shape == (6, 6) and maps.goals.shape == (6, 6, 2)
+    # free exactly where the goal's maze cell (by the simulator's own cell centres) is no wall
+    maze = trainer.base_env.simulators[0].maze
+    size = maze.maze_size_scaling
+    col = np.floor((maps.goals[..., 0] - maps.wall_extent[0]) / size).astype(int)
+    row = np.floor((maps.wall_extent[3] - maps.goals[..., 1]) / size).astype(int)
+    np.testing.assert_array_equal(maps.free, ~maps.layout[row, col])
+    centre = np.array([maze.cell_rowcol_to_xy(np.array([r, c])) for r, c in zip(row.ravel(), col.ravel())])
+    assert (np.abs(centre - maps.goals.reshape(-1, 2)) < size / 2).all()  # the drawn walls sit where the cells are
+    assert int(maps.free.sum()) == 28 and maps.layout.shape == (5, 5)  # 7 of the U-maze's 9 inner cells, 4 px each
+    for panel in (maps.success, maps.q, maps.probability, maps.std):
+        np.testing.assert_array_equal(np.isnan(panel), ~maps.free)  # walls NaN, every free goal a value
+    assert set(np.unique(maps.success[maps.free])) <= {0.0, 1.0}
+    assert np.nansum(maps.probability) == pytest.approx(1.0, abs=1e-6)
+    np.testing.assert_array_equal(maps.start, [-4.0, 4.0])  # the start cell (1, 1)
+    np.testing.assert_array_equal(maps.recent_goals, trainer.curriculum.recent_goals.numpy())
+
+
+def test_ant_q_panel_is_the_ensemble_mean_at_a_fresh_reset(ant_run):
+    """(ii) is the VDS ensemble's mean Q at the observation of a fresh reset of the training env,
+    (iii) is f(std) / sum f(std) with the curriculum's f."""
+    trainer = ant_run[0]
+    maps = ant_goal_maps(trainer, grid=6)
+    with preserved_rng(trainer):  # the same reset the maps saw: same streams, restored afterwards
+        s0 = trainer.base_env.reset().get("observation")[:1]
+    goals = torch.as_tensor(maps.goals[maps.free], dtype=torch.float32)
+    std, q = value_disagreement(trainer.curriculum.ensemble, trainer.agent.policy, s0, goals[None])
+    np.testing.assert_allclose(maps.q[maps.free], q[0].double().numpy(), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(maps.std[maps.free], std[0].double().numpy(), rtol=1e-5, atol=1e-7)
+    p = goal_probabilities(std[0], trainer.curriculum.transform.f)
+    np.testing.assert_allclose(maps.probability[maps.free], p.double().numpy(), rtol=1e-5, atol=1e-9)
+    assert "ensemble" in maps.q_label and "VDS" in maps.distribution_label
+    assert np.ptp(maps.q[maps.free]) > 0  # Q depends on the goal
+
+
+def test_ant_grid_is_capped_and_cell_aligned():
+    """viz.grid=41 would be 1681 Ants: the lattice keeps at most 15 pixels per axis, a whole number per cell."""
+    from vds_torchrl.envs.factory import make_env
+
+    for env_id, shape in (("AntMaze_UMaze-v5", (15, 15)), ("AntMaze_Open-v5", (9, 15))):
+        env = make_env(env_id, num_envs=1)
+        space = env.goal_space()
+        env.close()
+        x_axis, y_axis, goals = ant_lattice(space, min(41, ANT_MAX_GRID))
+        assert goals.shape[:2] == shape and (len(y_axis), len(x_axis)) == shape
+        pixel = (space.high - space.low) / torch.tensor([len(x_axis), len(y_axis)])
+        assert torch.allclose(pixel[0], pixel[1])  # square pixels
+        per_cell = 4.0 / pixel  # cells are 4 m squares
+        assert torch.allclose(per_cell, per_cell.round()), per_cell
+
+
+def test_ant_rendering_does_not_change_training(tmp_path):
+    """Ant figures every epoch (rollouts of fresh Ants, a reset of the training env) leave the run unchanged."""
+    runs = []
+    for every in (0, 1):
+        cfg = compose([*ANT, "env=ant_umaze", "curriculum=vds", "trainer.n_epochs=2", f"viz.every={every}"])
+        trainer = Trainer(cfg, tmp_path / str(every), callbacks=run_callbacks(cfg))
+        history = trainer.train()
+        trainer.close()
+        timings = ("time/", "curriculum/proposal_ms")  # wall-clock numbers differ run to run anyway
+        runs.append([{k: v for k, v in h.items() if not k.startswith(timings)} for h in history])
+    assert runs[0] == runs[1]
+    assert len(list((tmp_path / "1" / "figures").glob("*.png"))) == 2
+    assert not (tmp_path / "0" / "figures").exists()
 
 
 def test_hand_has_no_figure(tmp_path):

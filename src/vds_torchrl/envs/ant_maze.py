@@ -7,6 +7,8 @@ The paper's two Ant tasks (borrowed from GoalGAN) as this project runs every goa
 * a fixed start cell, as in GoalGAN and the 2-d mazes (one end of the U; the arena's
   centre), with the env's own +-1 position noise; goals from the env's own distribution
   (a uniform free cell plus +-1 noise) unless a curriculum injects one;
+* the policy's observation is the Ant's (x, y) followed by the env's 105-d ``observation``
+  (which leaves the position out: without it no policy could know where it is in the maze);
 * the project's reward: ``-1`` unless ``||ag - g|| <= 0.45``, ``0`` at success (the env's
   0/1 reward minus one; :class:`~vds_torchrl.envs.families.InclusiveDistanceFamily` in torch);
 * goal override: the step's ``desired_goal`` becomes the simulator's goal and its target
@@ -32,6 +34,8 @@ SUCCESS_DISTANCE = 0.45  # gymnasium-robotics' goal radius of the mazes
 
 class AntMazeGoalEnv(RoboticsGoalEnv):
     """``num_envs`` Ant mazes batched along dim 0 (see the module docstring for the task's definition)."""
+
+    observe_achieved_goal = True  # the env's observation has no (x, y)
 
     def _make_simulator(self, env_id: str) -> gym.Env:
         if env_id not in START_CELLS:

@@ -80,8 +80,8 @@ class RoboticsGoalEnv(EnvBase):
         # unbatched (batch_size []) is the worker-process form: ParallelEnv stacks workers to [num_envs]
         super().__init__(device=device, batch_size=torch.Size([num_envs] if batched else []))
         space = made[0].observation_space
-        obs_dim = space["observation"].shape[0]
         goal_dim = space["desired_goal"].shape[0]
+        obs_dim = space["observation"].shape[0] + (goal_dim if self.observe_achieved_goal else 0)
         act_space = made[0].action_space
         self.max_action = float(act_space.high[0])
         self.observation_dim, self.goal_dim, self.action_dim = obs_dim, goal_dim, act_space.shape[0]
@@ -119,6 +119,9 @@ class RoboticsGoalEnv(EnvBase):
         # curricula draw candidate goals from their own stream (set_seed reseeds it); a per-instance
         # generator, so two unseeded envs never share one
         self._candidate_rng = np.random.default_rng()
+
+    #: prepend ``achieved_goal`` to the policy's observation (envs whose ``observation`` lacks it, e.g. the Ant mazes)
+    observe_achieved_goal = False
 
     # ---- simulator hooks: what differs between families of gymnasium-robotics envs (the Ant mazes override them)
     def _make_simulator(self, env_id: str) -> gym.Env:
@@ -175,6 +178,8 @@ class RoboticsGoalEnv(EnvBase):
         ):
             value = np.stack([o[name] for o in obs]).astype(np.float32)
             out[key] = torch.from_numpy(value).reshape(*self.batch_size, -1).to(self.device)
+        if self.observe_achieved_goal:
+            out[k.observation] = torch.cat([out[k.achieved_goal], out[k.observation]], dim=-1)
         out[k.is_success] = torch.from_numpy(success).reshape(*self.batch_size, 1).to(self.device)
         return out
 

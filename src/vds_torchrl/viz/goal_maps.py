@@ -14,6 +14,10 @@ covering ``[-1, 1]^2`` (pixel centres; goals inside wall cells are masked):
       density (``goal_density``: GMMs, RIAC regions, GAN, KDE), uniform for
       ``curriculum=uniform``, with the last 50 training goals.
 
+For the Ant mazes (``env=ant_umaze``, ``env=ant_open``) the same three maps over the maze's
+free cells in metres are :func:`vds_torchrl.viz.ant_goal_maps.ant_goal_maps`, built from the
+pieces here.
+
 For the Fetch tasks (3-d goals), :func:`fetch_goal_maps` scores candidate goals drawn by the
 training env's own ``sample_goal_candidates`` at a fresh reset state by ``Q`` and by ``p``.
 
@@ -185,7 +189,8 @@ def recent_training_goals(trainer, n: int = RECENT_GOALS) -> torch.Tensor:
 def policy_success(trainer, goals: torch.Tensor) -> torch.Tensor:
     """Last-step success ``[G]`` (bool) of ``trainer.agent.policy`` from the start state towards each maze goal.
 
-    One fresh :class:`MazeEnv` with one env per goal rolls all goals out together for
+    One fresh copy of the run's task (a :class:`MazeEnv`, or one Ant per goal for the Ant
+    mazes) with one env per goal rolls all goals out together for
     ``trainer.T`` steps; the goals enter through the goal-override contract (the env reads
     ``desired_goal`` from each step's input tensordict), exactly as curriculum goals do.
     """
@@ -199,10 +204,15 @@ def policy_success(trainer, goals: torch.Tensor) -> torch.Tensor:
         device=trainer.device,
         keys=trainer.keys,
     )
-    td = env.reset()
-    td.set(trainer.keys.desired_goal, goals.to(env.device, torch.float32))
-    rollout = env.rollout(trainer.T, trainer.agent.policy, tensordict=td, auto_reset=False, break_when_any_done=False)
-    return rollout.get(("next", trainer.keys.is_success))[:, -1].reshape(-1)
+    try:
+        td = env.reset()
+        td.set(trainer.keys.desired_goal, goals.to(env.device, torch.float32))
+        rollout = env.rollout(
+            trainer.T, trainer.agent.policy, tensordict=td, auto_reset=False, break_when_any_done=False
+        )
+        return rollout.get(("next", trainer.keys.is_success))[:, -1].reshape(-1)
+    finally:
+        env.close()  # simulator envs (the Ant mazes: one MuJoCo Ant per goal) free their simulators now
 
 
 @contextlib.contextmanager

@@ -2,8 +2,11 @@
 
 For the 2-d mazes, one PNG per call with three panels over a ``grid x grid`` lattice of goals
 (success of the current policy, ``Q(s0, pi(s0, g), g)`` and the curriculum's goal distribution,
-each defined in :mod:`vds_torchrl.viz.goal_maps`, which computes them); for the Fetch tasks a
-top-down ``(x, y)`` view of scored candidate goals. Hand tasks have no figure. Rendering
+each defined in :mod:`vds_torchrl.viz.goal_maps`, which computes them); for the Ant mazes
+(``env=ant_umaze``, ``env=ant_open``) the same three panels as a top-down ``(x, y)`` view of the
+maze in metres, on a coarser lattice (at most 15 goals per axis: each is one Ant rolled out for
+``T`` steps; :mod:`vds_torchrl.viz.ant_goal_maps`); for the Fetch tasks a top-down ``(x, y)``
+view of scored candidate goals. Hand tasks have no figure. Rendering
 restores every random stream it touches, so a run with ``viz.every`` on gives the same metrics
 as one without.
 
@@ -23,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from vds_torchrl.trainers.evaluate import load_trainer
+from vds_torchrl.viz.ant_goal_maps import AntGoalMaps, ant_goal_maps, is_ant_maze
 from vds_torchrl.viz.goal_maps import (
     FetchGoalMaps,
     MazeGoalMaps,
@@ -38,8 +42,10 @@ from vds_torchrl.viz.goal_maps import (
 
 __all__ = [
     "FIGURE_NAME",
+    "AntGoalMaps",
     "FetchGoalMaps",
     "MazeGoalMaps",
+    "ant_goal_maps",
     "fetch_goal_maps",
     "goal_distribution",
     "goal_values",
@@ -47,6 +53,7 @@ __all__ = [
     "load_trainer",
     "main",
     "maze_goal_maps",
+    "plot_ant_maps",
     "plot_fetch_maps",
     "plot_maze_maps",
     "policy_success",
@@ -173,6 +180,71 @@ def plot_maze_maps(maps: MazeGoalMaps, path: Path, title: str = "") -> Path:
     return _save(fig, path, title)
 
 
+def _ant_panel(fig, ax, maps: AntGoalMaps, values: np.ndarray, cmap: str, title: str, cbar_label: str, **kw) -> None:
+    """One top-down Ant maze panel: ``x`` to the right, ``y`` up, walls at the cell resolution on top."""
+    from matplotlib.colors import to_rgba
+
+    dots = kw.pop("dots", False)
+    ax.set_facecolor(UNSAMPLED_COLOR)
+    im = ax.imshow(
+        np.ma.masked_invalid(values),
+        cmap=_cmap(cmap),
+        extent=maps.extent,
+        interpolation="nearest",
+        origin="lower",  # row i of the maps is y_axis[i], growing upwards
+        **kw,
+    )
+    walls = np.zeros((*maps.layout.shape, 4))
+    walls[maps.layout] = to_rgba(WALL_COLOR)
+    ax.imshow(walls, extent=maps.wall_extent, interpolation="nearest", origin="upper")  # layout row 0: largest y
+    _draw_goal_markers(ax, maps.recent_goals if dots else None, maps.start, "start (reset noise +-1 m)")
+    left, right, bottom, top = maps.wall_extent
+    ax.set_xlim(left, right)
+    ax.set_ylim(bottom, top)
+    ax.set_aspect("equal")
+    ax.set_title(title, fontsize=9.5)
+    ax.set_xlabel("goal x (m)", fontsize=8)
+    ax.set_ylabel("goal y (m)", fontsize=8)
+    ax.tick_params(labelsize=7)
+    cbar = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03)
+    cbar.ax.tick_params(labelsize=7)
+    cbar.set_label(cbar_label, fontsize=8)
+
+
+def plot_ant_maps(maps: AntGoalMaps, path: Path, title: str = "") -> Path:
+    """Draw the three top-down Ant maze panels into one PNG at ``path``."""
+    fig = _figure(15.0, 4.9)
+    axes = fig.subplots(1, 3)
+    ny, nx = maps.free.shape
+    success_rate = float(np.nanmean(maps.success))
+    _ant_panel(
+        fig,
+        axes[0],
+        maps,
+        maps.success,
+        "Greens",
+        f"(i) success per goal, {nx} x {ny} goals (mean {success_rate:.2f})",
+        "last-step success",
+        vmin=0.0,
+        vmax=1.0,
+    )
+    _ant_panel(fig, axes[1], maps, maps.q, "viridis", f"(ii) {maps.q_label}", "Q(s0, π(s0, g), g)")
+    _ant_panel(
+        fig,
+        axes[2],
+        maps,
+        maps.probability,
+        "Blues",
+        f"(iii) {maps.distribution_label}",
+        "p(g) over the lattice goals (sums to 1)",
+        vmin=0.0,
+        vmax=_p_max(maps.probability),
+        dots=True,
+    )
+    axes[2].legend(**LEGEND)
+    return _save(fig, path, title)
+
+
 def plot_fetch_maps(maps: FetchGoalMaps, path: Path, title: str = "") -> Path:
     """Draw the top-down (x, y) view of the candidates coloured by ``Q`` and by ``p`` into one PNG."""
     fig = _figure(11.0, 4.9)
@@ -213,8 +285,10 @@ def plot_fetch_maps(maps: FetchGoalMaps, path: Path, title: str = "") -> Path:
 def render_goal_figures(trainer, out_dir: str | Path, epoch: int, grid: int = 41) -> list[Path]:
     """Write the goal-space figure of the trainer's current state; returns the PNGs written.
 
-    Mazes: the three panels of :func:`plot_maze_maps` on a ``grid x grid`` lattice. Fetch:
-    the top-down view of :func:`plot_fetch_maps` with ``grid ** 2`` candidates. Other
+    Mazes: the three panels of :func:`plot_maze_maps` on a ``grid x grid`` lattice. Ant
+    mazes: the three top-down panels of :func:`plot_ant_maps`, at most ``min(grid, 15)`` goals
+    per axis (:func:`ant_goal_maps`). Fetch: the top-down view of :func:`plot_fetch_maps` with
+    ``grid ** 2`` candidates. Other
     tasks (Hand: goals are poses, no meaningful 2-d view): nothing, ``[]``.
     The file is ``out_dir / goal_space_epoch{epoch:04d}.png``.
     """
@@ -225,9 +299,11 @@ def render_goal_figures(trainer, out_dir: str | Path, epoch: int, grid: int = 41
     title = f"{cfg.env.name} · curriculum {trainer.curriculum.name} · epoch {epoch} · {trainer.env_steps:,} env steps"
     if isinstance(env, MazeEnv):
         return [plot_maze_maps(maze_goal_maps(trainer, grid), path, title)]
+    if is_ant_maze(env):
+        return [plot_ant_maps(ant_goal_maps(trainer, grid), path, f"{title} · top-down (x, y)")]
     if is_fetch(env):
         return [plot_fetch_maps(fetch_goal_maps(trainer, grid * grid), path, f"{title} · top-down (x, y)")]
-    log.debug("no goal-space figure for %s (only mazes and Fetch tasks have one)", cfg.env.id)
+    log.debug("no goal-space figure for %s (only the mazes, Ant mazes and Fetch tasks have one)", cfg.env.id)
     return []
 
 
@@ -238,7 +314,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("target", type=Path, help="run folder (holding checkpoint.pt) or a checkpoint file")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: <run>/figures)")
-    p.add_argument("--grid", type=int, default=None, help="grid points per axis (default: the run's viz.grid, else 41)")
+    p.add_argument(
+        "--grid",
+        type=int,
+        default=None,
+        help="grid points per axis (default: the run's viz.grid, else 41; Ant mazes: at most 15)",
+    )
     p.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
     return p
 
@@ -299,7 +380,9 @@ def main(argv: list[str] | None = None) -> int:
         grid = args.grid or int(trainer.cfg.get("viz", {}).get("grid", 41))
         paths = render_goal_figures(trainer, out_dir, trainer.epoch, grid=grid)
     if not paths:
-        print(f"heatmaps: no goal-space figure for {trainer.cfg.env.id} (only mazes and Fetch tasks)", file=sys.stderr)
+        print(
+            f"heatmaps: no goal-space figure for {trainer.cfg.env.id} (only mazes, Ant mazes, Fetch)", file=sys.stderr
+        )
         return 2
     for path in paths:
         print(path)
