@@ -8,10 +8,10 @@ from tensordict.nn import TensorDictModule
 from torchrl.objectives import DDPGLoss
 
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
-from vds_torchrl.objectives.targets import ClippedTD0Estimator, return_range
+from vds_torchrl.objectives.targets import HERTargetMixin
 
 
-class HERDDPGLoss(DDPGLoss):
+class HERDDPGLoss(HERTargetMixin, DDPGLoss):
     """torchrl ``DDPGLoss`` plus Baselines HER's action-L2 penalty and clipped TD target.
 
     Actor loss: ``-mean Q(s, pi(s)) + action_l2 * mean((pi(s) / max_u)^2)``.
@@ -31,22 +31,11 @@ class HERDDPGLoss(DDPGLoss):
         keys: GoalKeys = DEFAULT_KEYS,
     ) -> None:
         super().__init__(actor_network, value_network, delay_actor=True, delay_value=True, loss_function="l2")
-        self.keys = keys
-        self.action_l2 = action_l2
         self.max_action = max_action
-        self.gamma_value = gamma
-        self.clip_range = return_range(gamma, clip_return)
-        self.make_value_estimator()
-        self.set_keys(
-            reward=keys.reward, done=keys.done, terminated=keys.terminated, state_action_value=keys.state_action_value
-        )
+        self._set_her_target(keys, gamma, clip_return, action_l2, with_action_key=False)
 
-    def make_value_estimator(self, value_type=None, **hyperparams):
-        self._value_estimator = ClippedTD0Estimator(
-            gamma=self.gamma_value, value_network=self.actor_critic, clip_range=self.clip_range
-        )
-        self._forward_value_estimator_keys()
-        return self
+    def _bootstrap_network(self):
+        return self.actor_critic  # V(s') = Q'(s', pi'(s'))
 
     def loss_actor(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         td_copy = tensordict.select(*self.actor_in_keys, *self.value_exclusive_keys, strict=False).detach()

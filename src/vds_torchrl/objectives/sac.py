@@ -11,10 +11,10 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import distance_loss
 
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
-from vds_torchrl.objectives.targets import ClippedTD0Estimator, return_range
+from vds_torchrl.objectives.targets import HERTargetMixin
 
 
-class HERSACLoss(SACLoss):
+class HERSACLoss(HERTargetMixin, SACLoss):
     """torchrl ``SACLoss`` (v2: twin Q, no V network, learned temperature) with a clipped TD target.
 
     Critic loss: ``sum_i mean (Q_i(s, a) - y)^2`` with
@@ -63,27 +63,8 @@ class HERSACLoss(SACLoss):
             delay_actor=False,
             delay_qvalue=True,
         )
-        self.keys = keys
-        self.action_l2 = action_l2
         self.max_u = float(max_action)
-        self.gamma_value = gamma
-        self.clip_range = return_range(gamma, clip_return)
-        self.set_keys(
-            action=keys.action,
-            reward=keys.reward,
-            done=keys.done,
-            terminated=keys.terminated,
-            state_action_value=keys.state_action_value,
-        )
-        self.make_value_estimator()
-
-    def make_value_estimator(self, value_type=None, **hyperparams):
-        # no value network: _compute_target_v2 writes ("next", value), the soft twin-min value of s'
-        self._value_estimator = ClippedTD0Estimator(
-            gamma=self.gamma_value, value_network=None, clip_range=self.clip_range
-        )
-        self._forward_value_estimator_keys()
-        return self
+        self._set_her_target(keys, gamma, clip_return, action_l2)
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """torchrl's SAC actor loss, plus ``action_l2 * mean((a/max_u)^2)`` of the reparameterised action."""

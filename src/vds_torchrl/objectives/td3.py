@@ -8,10 +8,10 @@ from tensordict.nn import TensorDictModule
 from torchrl.objectives import TD3Loss
 
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
-from vds_torchrl.objectives.targets import ClippedTD0Estimator, return_range
+from vds_torchrl.objectives.targets import HERTargetMixin
 
 
-class HERTD3Loss(TD3Loss):
+class HERTD3Loss(HERTargetMixin, TD3Loss):
     """torchrl ``TD3Loss`` (Fujimoto et al. 2018) plus Baselines HER's clipped target and action L2.
 
     Critic loss: ``sum_i mean (Q_i(s, a) - y)^2`` with
@@ -55,26 +55,7 @@ class HERTD3Loss(TD3Loss):
             delay_actor=True,
             delay_qvalue=True,
         )
-        self.keys = keys
-        self.action_l2 = action_l2
-        self.gamma_value = gamma
-        self.clip_range = return_range(gamma, clip_return)
-        self.set_keys(
-            action=keys.action,
-            reward=keys.reward,
-            done=keys.done,
-            terminated=keys.terminated,
-            state_action_value=keys.state_action_value,
-        )
-        self.make_value_estimator()
-
-    def make_value_estimator(self, value_type=None, **hyperparams):
-        # no value network: value_loss writes ("next", state_action_value), the smoothed twin-min target
-        self._value_estimator = ClippedTD0Estimator(
-            gamma=self.gamma_value, value_network=None, clip_range=self.clip_range
-        )
-        self._forward_value_estimator_keys()
-        return self
+        self._set_her_target(keys, gamma, clip_return, action_l2)
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         """``-mean Q_1(s, pi(s)) + action_l2 * mean((pi(s)/max_u)^2)``; only the first critic is evaluated."""
