@@ -6,6 +6,20 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 
+def twin_critic_parts(algo, env, device, keys):
+    """``(dims, normaliser, twin critics)``: what the twin-critic agents (TD3, SAC) build alike from ``cfg.algo``."""
+    from vds_torchrl.envs.specs import GoalEnvDims
+    from vds_torchrl.modules.networks import make_normalizer_module
+    from vds_torchrl.modules.twin import make_twin_critics
+
+    dims = GoalEnvDims.from_env(env, keys)
+    obs, goal, act, max_u = dims.observation, dims.goal, dims.action, dims.max_action
+    n = algo.normalizer
+    normalizer = make_normalizer_module(obs, goal, n.eps, n.clip, n.clip_obs, keys).to(device)
+    critics = [c.to(device) for c in make_twin_critics(obs, goal, act, max_u, algo.hidden, algo.layers, keys)]
+    return dims, normalizer, critics
+
+
 class GoalAgent:
     """Base of the agents (DDPG, TD3, SAC). Subclasses set ``autocast``, ``normalizer``, ``policy``
     (deterministic: normalises and acts), ``critic`` (writes ``state_action_value``; twin agents: the

@@ -9,15 +9,13 @@ from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType
 from torchrl.objectives import SoftUpdate
 
-from vds_torchrl.algorithms.base import GoalAgent
-from vds_torchrl.envs.specs import GoalEnvDims
+from vds_torchrl.algorithms.base import GoalAgent, twin_critic_parts
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.compile import CompiledOrEager, keep
 from vds_torchrl.modules.exploration import EpsilonGaussianExploration
-from vds_torchrl.modules.networks import make_normalizer_module
 from vds_torchrl.modules.precision import FP32, Autocast
 from vds_torchrl.modules.tanh_normal import FixedExploration, make_tanh_normal_actor
-from vds_torchrl.modules.twin import TwinQMin, make_twin_critics
+from vds_torchrl.modules.twin import TwinQMin
 from vds_torchrl.objectives.sac import HERSACLoss
 
 
@@ -71,12 +69,9 @@ class SACAgent(GoalAgent):
         compile: bool = False,
     ):
         """Build from ``cfg.algo`` (a ``SACConfig``) with the sizes of ``env``'s specs."""
-        dims = GoalEnvDims.from_env(env, keys)
+        dims, normalizer, critics = twin_critic_parts(algo, env, device, keys)
         obs, goal, act, max_u = dims.observation, dims.goal, dims.action, dims.max_action
-        n = algo.normalizer
-        normalizer = make_normalizer_module(obs, goal, n.eps, n.clip, n.clip_obs, keys).to(device)
         actor = make_tanh_normal_actor(obs, goal, act, max_u, algo.hidden, algo.layers, keys).to(device)
-        critics = [c.to(device) for c in make_twin_critics(obs, goal, act, max_u, algo.hidden, algo.layers, keys)]
         e = algo.exploration
         exploration = (
             EpsilonGaussianExploration(max_u, e.noise_eps, e.random_eps, keys) if e.noise_eps or e.random_eps else None

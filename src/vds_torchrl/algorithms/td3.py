@@ -8,14 +8,13 @@ from tensordict.nn import TensorDictSequential
 from torchrl.envs import EnvBase
 from torchrl.objectives import SoftUpdate
 
-from vds_torchrl.algorithms.base import GoalAgent
-from vds_torchrl.envs.specs import GoalEnvDims
+from vds_torchrl.algorithms.base import GoalAgent, twin_critic_parts
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.compile import CompiledOrEager, keep
 from vds_torchrl.modules.exploration import EpsilonGaussianExploration
-from vds_torchrl.modules.networks import make_actor, make_normalizer_module, make_policy
+from vds_torchrl.modules.networks import make_actor, make_policy
 from vds_torchrl.modules.precision import FP32, Autocast
-from vds_torchrl.modules.twin import TwinQMin, make_twin_critics
+from vds_torchrl.modules.twin import TwinQMin
 from vds_torchrl.objectives.td3 import HERTD3Loss
 
 
@@ -70,12 +69,9 @@ class TD3Agent(GoalAgent):
         compile: bool = False,
     ):
         """Build from ``cfg.algo`` (a ``TD3Config``) with the sizes of ``env``'s specs."""
-        dims = GoalEnvDims.from_env(env, keys)
+        dims, normalizer, critics = twin_critic_parts(algo, env, device, keys)
         obs, goal, act, max_u = dims.observation, dims.goal, dims.action, dims.max_action
-        n = algo.normalizer
-        normalizer = make_normalizer_module(obs, goal, n.eps, n.clip, n.clip_obs, keys).to(device)
         actor = make_actor(obs, goal, act, max_u, algo.hidden, algo.layers, keys).to(device)
-        critics = [c.to(device) for c in make_twin_critics(obs, goal, act, max_u, algo.hidden, algo.layers, keys)]
         exploration = EpsilonGaussianExploration(max_u, algo.exploration.noise_eps, algo.exploration.random_eps, keys)
         loss = HERTD3Loss(
             actor,
