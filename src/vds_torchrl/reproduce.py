@@ -130,7 +130,7 @@ def copy_goal_figures(runs: Path, out: Path, points: int = 3) -> list[Path]:
         figures = sorted((seed_dir / "figures").glob("goal_space_epoch*.png"))
         if not figures:
             continue
-        picks = sorted({0, len(figures) // 2, len(figures) - 1})[:points]
+        picks = sorted({0, (len(figures) - 1) // 2, len(figures) - 1})[:points]
         env, curriculum = seed_dir.parent.parent.name, seed_dir.parent.name
         out.mkdir(parents=True, exist_ok=True)
         for i in picks:
