@@ -276,3 +276,22 @@ def test_checkpoint_config_keeps_the_algorithms_own_fields(tmp_path, algo):
     restored = checkpoint_config(load_checkpoint(tmp_path / "checkpoint.pt"), tmp_path)
     assert restored.algo == cfg.algo
     trainer.close()
+
+
+@pytest.mark.parametrize("algo", ["td3_her", "sac_her"])
+def test_fetch_reach_learns_with_every_backbone(compose, tmp_path, algo):
+    """The default FetchReach run (5 epochs of 10 cycles, Baselines schedule) with TD3+HER and with
+    SAC+HER ends with a policy that meets >= 0.9 of 100 evaluation goals, as DDPG+HER's does.
+
+    Measured eval success per epoch (20 episodes), seed 0 unless said: td3_her 0.75 1.00 0.95 0.85 1.00;
+    sac_her with alpha_init 0.01: 0.20 1.00 1.00 1.00 1.00 (seeds 1, 2 in docs/results/backbones); with
+    torchrl's alpha_init 1.0 it stayed at 0.05 for 3 epochs and reached 0.95 only at epoch 9.
+    """
+    cfg = compose([f"algo={algo}", "logger=none", "trainer.n_test_rollouts=1", "trainer.progress_bar=false", "seed=0"])
+    trainer = Trainer(cfg, tmp_path, callbacks=[])
+    assert (trainer.n_epochs, trainer.n_cycles) == (5, 10)  # the task's default budget
+    history = trainer.train()
+    trainer.cfg.trainer.n_test_rollouts = 50  # the final policy on 100 goals (training never reads eval)
+    success, _ = trainer.evaluate()
+    trainer.close()
+    assert success >= 0.9, (algo, success, [h["eval/success_rate"] for h in history])

@@ -37,10 +37,13 @@ class AntMazeGoalEnv(RoboticsGoalEnv):
 
     observe_achieved_goal = True  # the env's observation has no (x, y)
 
-    def _make_simulator(self, env_id: str) -> gym.Env:
+    def __init__(self, env_id: str, *args, **kwargs) -> None:
         if env_id not in START_CELLS:
             raise ValueError(f"{env_id}: not an Ant maze of this project ({', '.join(START_CELLS)})")
         self._start_cell = np.asarray(START_CELLS[env_id])
+        super().__init__(env_id, *args, **kwargs)
+
+    def _make_simulator(self, env_id: str) -> gym.Env:
         return gym.make(env_id, continuing_task=True, reset_target=False, reward_type="sparse")
 
     def _make_family(self, sim) -> GoalFamily:
