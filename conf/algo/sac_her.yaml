@@ -16,7 +16,7 @@ buffer_size: 2000000  # replay capacity in transitions (paper: 2e6)
 replay_memory_budget_gb: 8.0  # above this the buffer is memory-mapped in the run folder
 batch_size: 1000  # minibatch of one update (paper: 1000; <= buffer_size)
 n_batches: 40  # updates per cycle (the Baselines schedule of ddpg_her)
-alpha_init: 1.0  # initial entropy temperature (torchrl's default)
+alpha_init: 0.1  # initial entropy temperature; torchrl: 1.0, which keeps FetchReach at 0.05 for 3 epochs (docs/results/backbones)
 fixed_alpha: false  # false: learn alpha towards target_entropy (torchrl's default)
 target_entropy: null  # null: torchrl's auto, -action_dim
 lr_alpha: 1.0e-3  # Adam learning rate of log(alpha) (the paper's one learning rate)

@@ -128,7 +128,7 @@ class SACConfig(AlgoConfig):
     """``algo=sac_her | sac``: torchrl's SAC (twin Q, learned temperature) on the DDPG schema (SPEC section 8)."""
 
     name: str = "sac"  # algorithm registry entry
-    alpha_init: float = 1.0  # initial entropy temperature alpha (torchrl's default)
+    alpha_init: float = 0.1  # initial entropy temperature alpha (torchrl: 1.0; see conf/algo/sac_her.yaml)
     fixed_alpha: bool = False  # true: keep alpha = alpha_init; false: learn it towards target_entropy
     target_entropy: float | None = None  # entropy the temperature tunes towards; None: torchrl's auto, -action_dim
     lr_alpha: float = 1e-3  # Adam learning rate of log(alpha)

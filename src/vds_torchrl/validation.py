@@ -193,7 +193,7 @@ RULES: tuple[Rule, ...] = (
     Rule("algo.policy_noise", at_least(0), "Fujimoto: 0.2", when=_TD3),
     Rule("algo.noise_clip", at_least(0), "Fujimoto: 0.5", when=_TD3),
     Rule("algo.policy_delay", at_least(1), "Fujimoto: 2", when=_TD3),
-    Rule("algo.alpha_init", positive(), "torchrl: 1.0", when=_SAC),
+    Rule("algo.alpha_init", positive(), "sac_her: 0.1; torchrl: 1.0", when=_SAC),
     Rule("algo.target_entropy", optional(finite()), "null: -action_dim", when=_SAC),
     Rule("algo.lr_alpha", positive(), "default: 1e-3", when=_SAC),
     Rule(

@@ -283,9 +283,10 @@ def test_fetch_reach_learns_with_every_backbone(compose, tmp_path, algo):
     """The default FetchReach run (5 epochs of 10 cycles, Baselines schedule) with TD3+HER and with
     SAC+HER ends with a policy that meets >= 0.9 of 100 evaluation goals, as DDPG+HER's does.
 
-    Measured eval success per epoch (20 episodes), seed 0 unless said: td3_her 0.75 1.00 0.95 0.85 1.00;
-    sac_her with alpha_init 0.01: 0.20 1.00 1.00 1.00 1.00 (seeds 1, 2 in docs/results/backbones); with
-    torchrl's alpha_init 1.0 it stayed at 0.05 for 3 epochs and reached 0.95 only at epoch 9.
+    Measured eval success per epoch (20 episodes): td3_her seed 0: 0.75 1.00 0.95 0.85 1.00. sac_her's
+    alpha_init was chosen on seeds 0-2 (docs/results/backbones): 0.1 gives 0.85 1.00 1.00 1.00 1.00 /
+    0.60 0.95 1.00 ... / 0.80 1.00 0.90 1.00 ...; 0.01 gives 0.20 0.90 0.80 0.95 0.90 / 0.40 1.00 ... /
+    0.85 0.95 1.00 ...; torchrl's 1.0 stayed at 0.05 for 3 epochs and reached 0.95 only at epoch 9.
     """
     cfg = compose([f"algo={algo}", "logger=none", "trainer.n_test_rollouts=1", "trainer.progress_bar=false", "seed=0"])
     trainer = Trainer(cfg, tmp_path, callbacks=[])
