@@ -1,0 +1,44 @@
+"""The results pages as slow checks (``nox -s slow``): each runs or resumes its ``vds-reproduce`` stage
+in ``docs/results`` (finished runs cost nothing) and asserts what the page reports.
+
+Claims are compared on the stage's ``summary.csv`` (means over seeds of the final success); where the
+committed runs do not show a claim, the test fails honestly and the page says so.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from vds_torchrl import reproduce
+
+RESULTS = Path(__file__).parents[2] / "docs" / "results"
+
+
+def _summary(stage: str) -> dict[tuple[str, str], dict]:
+    with (RESULTS / stage / "plots" / "summary.csv").open() as f:
+        return {(row["env"], row["curriculum"]): row for row in csv.DictReader(f)}
+
+
+@pytest.mark.slow
+def test_curriculum_zoo_page_has_every_curriculum_at_three_seeds():
+    """Issue 14: MazeA/B x 8 curricula x 3 seeds x 50 epochs, with curves, table and figures."""
+    assert reproduce.main(["curricula", "--results", str(RESULTS)]) == 0
+    rows = _summary("curricula")
+    for maze in ("maze_a", "maze_b"):
+        for curriculum in reproduce.ZOO.split(","):
+            assert int(rows[(maze, curriculum)]["seeds"]) == 3, (maze, curriculum)
+            assert int(float(rows[(maze, curriculum)]["final_env_steps"])) == 50_000
+    assert (RESULTS / "curricula" / "plots" / "performance_profile.png").is_file()
+
+
+@pytest.mark.slow
+def test_ant_umaze_vds_her_and_her_above_goal_gan():
+    """Issue 16 / paper Figure 5: on the Ant U-maze, VDS+HER and HER end above GoalGAN (2 seeds, 300k)."""
+    assert reproduce.main(["ant", "--results", str(RESULTS)]) == 0
+    rows = _summary("ant")
+    final = {c: float(rows[("ant_umaze", c)]["final_success"]) for c in ("vds_light", "uniform", "goal_gan")}
+    assert int(float(rows[("ant_umaze", "uniform")]["final_env_steps"])) >= 300_000
+    assert final["vds_light"] > final["goal_gan"] and final["uniform"] > final["goal_gan"], final
