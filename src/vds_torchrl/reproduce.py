@@ -73,10 +73,14 @@ STAGES.register(
     Stage(
         "MazeA/B/C, 100k env steps, every curriculum (issue 17)",
         (
-            (*MAZES, "curriculum=vds,uniform", "seed=0,1,2,3,4", "trainer.n_epochs=100"),
+            (*MAZES, "curriculum=vds_light,uniform", "seed=0,1,2,3,4", "trainer.n_epochs=100"),
             (*MAZES, f"curriculum={OTHERS}", "seed=0,1,2", "trainer.n_epochs=100"),
         ),
         figures_every=33,
+        notes=(
+            "VDS is `vds_light`: a paper-preset (`vds`) maze run of 100k steps takes ~3 h on one core here "
+            "(45 CPU-hours for its 15 runs) against ~70 min for `vds_light`.",
+        ),
     ),
 )
 STAGES.register(
