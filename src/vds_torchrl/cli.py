@@ -49,6 +49,8 @@ def train(cfg: DictConfig) -> float:
     try:
         if cfg.resume == "auto":
             checkpoint = run_dir / FILENAME if (run_dir / FILENAME).is_file() else None
+            if checkpoint is not None:  # the folder's run must be this config's run, not another one's
+                check_same_run(checkpoint_config(load_checkpoint(checkpoint), checkpoint), cfg, checkpoint)
         elif cfg.resume:
             # continue the original run in its own folder with its own config
             checkpoint = resolve_checkpoint(cfg.resume)
@@ -106,6 +108,48 @@ def with_resume_overrides(saved: DictConfig, composed: DictConfig) -> DictConfig
         if not key.startswith("hydra"):
             OmegaConf.update(saved, key, OmegaConf.select(composed, key), merge=False)
     return saved
+
+
+def _flat(cfg: DictConfig) -> dict[str, object]:
+    from omegaconf import OmegaConf
+
+    out: dict[str, object] = {}
+
+    def walk(node, prefix: str) -> None:
+        for key, value in node.items():
+            name = f"{prefix}{key}"
+            if isinstance(value, dict):
+                walk(value, f"{name}.")
+            else:
+                out[name] = value
+
+    try:
+        container = OmegaConf.to_container(cfg, resolve=True)
+    except Exception:  # an interpolation that only resolves inside a Hydra job: compare as written
+        container = OmegaConf.to_container(cfg, resolve=False)
+    walk(container, "")
+    return out
+
+
+def check_same_run(saved: DictConfig, composed: DictConfig, checkpoint: Path) -> None:
+    """``resume=auto`` continues the folder's checkpoint only if it was made with this config.
+
+    Keys a resume may change (run length, side jobs, ``device``) are not compared, nor keys one of
+    the two configs lacks (added to the schema since the checkpoint was written).
+    """
+    a, b = _flat(saved), _flat(composed)
+    differ = [
+        k
+        for k in sorted(a.keys() & b.keys())
+        if k not in (*RESUMABLE_KEYS, "resume", "device") and not k.startswith(RESUMABLE_PREFIXES) and a[k] != b[k]
+    ]
+    if differ:
+        shown = ", ".join(f"{k} (saved {a[k]!r}, now {b[k]!r})" for k in differ[:3])
+        more = f" and {len(differ) - 3} more" if len(differ) > 3 else ""
+        fail(
+            f"resume=auto: {checkpoint} was made with other settings: {shown}{more}; "
+            "run in another folder (hydra.run.dir / hydra.sweep.dir) or resume=<run> to continue that run as it was"
+        )
 
 
 def precheck_overrides(argv: list[str]) -> None:

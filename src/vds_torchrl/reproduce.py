@@ -13,8 +13,11 @@ One command:
    ``docs/results/README.md`` (a new section at the end the first time).
 
 ``--no-train`` only regenerates the page from the runs on disk; ``--override k=v`` is passed to
-every run (e.g. ``debug=smoke`` for a dry test of the pipeline). Compute is summed from the runs'
-``time/epoch_s`` (CPU-hours at one torch thread per run).
+every run and replaces the stage's own value of that key (a run whose checkpoint was made with
+other settings is refused by ``resume=auto``). Overrides that change what runs learn belong in
+another results root: ``--results /tmp/try --override trainer.n_epochs=2``. A sweep that fails does
+not stop the others; the page is redrawn from what exists and the failures are listed. Compute is
+summed from the runs' ``time/epoch_s`` (CPU-hours at one torch thread per run).
 
     vds-reproduce curricula [--jobs 2] [--no-train] [--override trainer.n_epochs=60]
     nox -s reproduce -- curricula
@@ -122,7 +125,7 @@ def train_command(sweep: tuple[str, ...], runs: Path, jobs: int, extra: list[str
     cmd = [sys.executable, "-m", "vds_torchrl.cli", "-m", *kept]
     defaults = ["resume=auto", "trainer.progress_bar=false", f"viz.every={figures_every}", f"hydra.sweep.dir={runs}"]
     cmd += [o for o in defaults if o.split("=", 1)[0] not in replaced]
-    if jobs > 1:
+    if jobs > 1 and "hydra/launcher" not in replaced:
         cmd += ["hydra/launcher=parallel", f"hydra.launcher.n_jobs={jobs}"]
     return cmd + list(extra)
 
@@ -155,15 +158,22 @@ def cpu_hours(runs: Path) -> float:
 
 
 def update_readme(readme: Path, stage: str, section: str) -> None:
-    """Replace the stage's marked block of ``readme`` (append a new section if it has none)."""
+    """Replace the stage's marked block of ``readme`` (append a new section if it has none).
+
+    Raises:
+        ValueError: the markers are broken (one missing, out of order, or repeated): the file is left as it is.
+    """
     begin, end = f"<!-- vds-reproduce:{stage} -->", f"<!-- /vds-reproduce:{stage} -->"
     block = f"{begin}\n{section.strip()}\n{end}"
     text = readme.read_text() if readme.exists() else "# Measured results\n"
-    if begin in text and end in text:
+    counts = (text.count(begin), text.count(end))
+    if counts == (1, 1) and text.index(begin) < text.index(end):
         head, rest = text.split(begin, 1)
         text = head + block + rest.split(end, 1)[1]
-    else:
+    elif counts == (0, 0):
         text = text.rstrip() + "\n\n" + block + "\n"
+    else:
+        raise ValueError(f"{readme}: the markers {begin} ... {end} are broken (one each, in order); fix them by hand")
     readme.parent.mkdir(parents=True, exist_ok=True)
     readme.write_text(text)
 
@@ -208,15 +218,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = args.results / args.stage
     runs, plots = out / "runs", out / "plots"
+    failed = []
     if not args.no_train:
-        for sweep in spec.sweeps:
+        for sweep in spec.sweeps:  # every sweep, whatever the others do: one diverging run blocks nothing
             cmd = train_command(sweep, runs, args.jobs, args.override, spec.figures_every)
             print("vds-reproduce:", " ".join(cmd[2:]), flush=True)
             if subprocess.run(cmd, check=False).returncode != 0:
-                print(
-                    f"vds-reproduce: error: a sweep of stage {args.stage} failed (see its log above)", file=sys.stderr
-                )
-                return 1
+                failed.append(" ".join(sweep))
     if not runs.exists():
         print(f"vds-reproduce: error: no runs in {runs}; run without --no-train first", file=sys.stderr)
         return 2
@@ -227,8 +235,24 @@ def main(argv: list[str] | None = None) -> int:
         return status
     figures = copy_goal_figures(runs, out / "figures")
     readme = args.results / "README.md"
-    update_readme(readme, args.stage, section_text(args.stage, spec, plots, figures, cpu_hours(runs), args.results))
+    section = section_text(args.stage, spec, plots, figures, cpu_hours(runs), args.results)
+    if failed:
+        section += (
+            "\n\nSweeps that failed in the last call (their runs' logs: `runs/<env>/<curriculum>/seed=<n>/cli.log`): "
+        )
+        section += "; ".join(f"`{f}`" for f in failed)
+    try:
+        update_readme(readme, args.stage, section)
+    except ValueError as e:
+        print(f"vds-reproduce: error: {e}", file=sys.stderr)
+        return 2
     print(f"vds-reproduce: updated {readme} and {out}")
+    if failed:
+        print(
+            f"vds-reproduce: error: {len(failed)} sweep(s) of stage {args.stage} failed (listed in the page)",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 

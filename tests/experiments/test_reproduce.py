@@ -80,3 +80,34 @@ def test_override_replaces_the_sweeps_own_value(tmp_path):
     cmd = reproduce.train_command(("env=maze_a", "trainer.n_epochs=50"), tmp_path, 2, ["trainer.n_epochs=1"], 16)
     assert "trainer.n_epochs=1" in cmd and "trainer.n_epochs=50" not in cmd
     assert "resume=auto" in cmd and "hydra.launcher.n_jobs=2" in cmd and f"hydra.sweep.dir={tmp_path}" in cmd
+
+
+def test_broken_markers_leave_the_readme_alone(tmp_path):
+    readme = tmp_path / "README.md"
+    text = "# R\n<!-- /vds-reproduce:s -->\nkept\n<!-- vds-reproduce:s -->\n"  # end before begin
+    readme.write_text(text)
+    with pytest.raises(ValueError, match="markers .* are broken"):
+        reproduce.update_readme(readme, "s", "new")
+    assert readme.read_text() == text
+    readme.write_text("# R\n<!-- vds-reproduce:s -->\nold\n")  # no end marker
+    with pytest.raises(ValueError, match="broken"):
+        reproduce.update_readme(readme, "s", "new")
+
+
+def test_a_failing_sweep_does_not_stop_the_others_and_is_listed(tmp_path, monkeypatch):
+    stages = Registry("stage", "stage")
+    bad = ("env=maze_a", "curriculum=uniform", "seed=0", "algo.batch_size=-1")  # fails validation at start
+    stages.register(
+        "two", reproduce.Stage("Two sweeps", (bad, TINY_SWEEP[:1] + ("curriculum=uniform", "seed=0") + TINY_SWEEP[3:]))
+    )
+    monkeypatch.setattr(reproduce, "STAGES", stages)
+    status = reproduce.main(["two", "--jobs", "1", "--results", str(tmp_path), "--stats-reps", "20"])
+    assert status == 1
+    assert (tmp_path / "two" / "runs" / "maze_a" / "uniform" / "seed=0" / "metrics.jsonl").is_file()  # 2nd sweep ran
+    text = (tmp_path / "README.md").read_text()
+    assert "Sweeps that failed" in text and "algo.batch_size=-1" in text
+
+
+def test_override_replaces_the_launcher_too(tmp_path):
+    cmd = reproduce.train_command(("env=maze_a",), tmp_path, 2, ["hydra/launcher=slurm"], 0)
+    assert cmd.count("hydra/launcher=slurm") == 1 and "hydra/launcher=parallel" not in cmd

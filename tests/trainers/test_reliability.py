@@ -206,6 +206,11 @@ def test_resume_auto_in_existing_folder(compose, tmp_path):
     assert again.returncode == 0, again.stderr[-2000:]
     assert "resumed at epoch 1" in again.stdout
     assert [m["epoch"] for m in read_metrics(tmp_path)] == [1, 2]
+    # a different run in the same folder is refused in one line, and the folder's run is left alone
+    other = subprocess.run(cli(*args, "seed=7"), env=env, capture_output=True, text=True, timeout=300)
+    assert other.returncode != 0 and "other settings: seed (saved 0, now 7)" in other.stderr
+    assert other.stderr.strip().count("\n") == 0
+    assert [m["epoch"] for m in read_metrics(tmp_path)] == [1, 2]
 
 
 def test_two_resumes_leave_one_row_per_epoch(tmp_path):

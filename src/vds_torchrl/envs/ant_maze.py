@@ -20,6 +20,9 @@ Everything else (batching, specs, worker processes, seeds, exact resume) is
 
 from __future__ import annotations
 
+import contextlib
+import os
+
 import gymnasium as gym
 import numpy as np
 import torch
@@ -44,7 +47,12 @@ class AntMazeGoalEnv(RoboticsGoalEnv):
         super().__init__(env_id, *args, **kwargs)
 
     def _make_simulator(self, env_id: str) -> gym.Env:
-        return gym.make(env_id, continuing_task=True, reset_target=False, reward_type="sparse")
+        env = gym.make(env_id, continuing_task=True, reset_target=False, reward_type="sparse")
+        # gymnasium-robotics writes the maze's MuJoCo XML to a temporary file per env and never removes
+        # it; the model is loaded by now (a goal-space figure builds ~175 of these envs)
+        with contextlib.suppress(OSError, AttributeError):
+            os.remove(env.unwrapped.tmp_xml_file_path)
+        return env
 
     def _make_family(self, sim) -> GoalFamily:
         return InclusiveDistanceFamily(2, SUCCESS_DISTANCE)

@@ -196,10 +196,12 @@ def policy_success(trainer, goals: torch.Tensor) -> torch.Tensor:
     """
     from vds_torchrl.envs.factory import make_env
 
-    # one copy of the run's own task per goal, built the one way every env is built
+    # one copy of the run's own task per goal, built the one way every env is built; a fixed seed makes
+    # the map of a checkpoint the same every time it is drawn (the Ants' start noise)
     env = make_env(
         trainer.cfg.env.id,
         num_envs=goals.shape[0],
+        seed=0,
         max_episode_steps=trainer.T,
         device=trainer.device,
         keys=trainer.keys,
