@@ -221,3 +221,14 @@ def test_every_curriculum_has_a_name_and_its_own_colour():
     assert all("_" not in n for n in names), names  # paper names, not config names
     assert set(names) <= set(METHOD_ORDER) and set(names) <= set(METHOD_COLORS)
     assert len(set(METHOD_COLORS.values())) == len(METHOD_COLORS)  # no two methods share a colour
+
+
+def test_table_warns_when_methods_end_at_different_steps():
+    rows = [
+        {"task": "MazeA", "method": "HER", "final_env_steps": 40_000},
+        {"task": "MazeA", "method": "VDS+HER", "final_env_steps": 100_000},
+        {"task": "MazeB", "method": "HER", "final_env_steps": 100_000},
+        {"task": "MazeB", "method": "VDS+HER", "final_env_steps": 100_000},
+    ]
+    (note,) = pr.unequal_budget_notes(rows)
+    assert "MazeA" in note and "HER 40,000" in note and "MazeB" not in note

@@ -176,6 +176,7 @@ def markdown_table(
     ]
     if smooth > 1:
         notes.append(f"Each run's curve is a trailing mean over {smooth} evaluations before seeds are aggregated.")
+    notes += unequal_budget_notes(rows)
     if stats is not None:
         notes.append(
             f"IQM: interquartile mean (25% trimmed) of the runs' final success / AUC; [{ci:g}% stratified-bootstrap "
@@ -190,6 +191,22 @@ def markdown_table(
         )
         notes += [f"{n[0].upper()}{n[1:]}." for n in stats.notes]
     return "\n".join(lines) + "\n\n" + "\n".join(notes) + "\n"
+
+
+def unequal_budget_notes(rows: list[dict]) -> list[str]:
+    """A warning per task whose methods' "final" values sit at different env_steps (a run still going, or stopped)."""
+    by_task: dict[str, dict[str, int]] = {}
+    for r in rows:
+        if r["task"] != AGGREGATE and r.get("final_env_steps") is not None:
+            by_task.setdefault(r["task"], {})[r["method"]] = int(r["final_env_steps"])
+    notes = []
+    for task, steps in by_task.items():
+        if len(set(steps.values())) > 1:
+            shown = ", ".join(f"{m} {s:,}" for m, s in steps.items())
+            notes.append(
+                f"**{task}: the methods' final values are at different env_steps** ({shown}); compare with care."
+            )
+    return notes
 
 
 def _estimate_cell(row: dict, key: str) -> str:
