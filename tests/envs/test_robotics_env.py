@@ -93,3 +93,24 @@ def test_mazes_refuse_worker_processes():
 def test_unknown_env_id_lists_choices():
     with pytest.raises(ValueError, match="env.id=FetchFoo-v4: unknown env id.*FetchReach-v4"):
         make_env("FetchFoo-v4")
+
+
+def test_run_seeds_never_share_an_env_stream():
+    """Copy i of run seed s must not replay copy j of run seed s' (seed + i chaining would: (0, 1) == (1, 0))."""
+    goals = {}
+    for seed in (0, 1, 2):
+        env = make_env("FetchReach-v4", num_envs=2, seed=seed)
+        td = env.reset()
+        for i in range(2):
+            goals[(seed, i)] = tuple(td["desired_goal"][i].tolist())
+        env.close()
+    assert len(set(goals.values())) == len(goals)
+
+
+def test_in_process_copies_and_workers_share_the_seed_chain():
+    """torchrl's ParallelEnv seeds worker i with the i-th link of its seed chain; the in-process env does too."""
+    a = make_env("FetchReach-v4", num_envs=2, seed=3)
+    b = make_env("FetchReach-v4", num_envs=2, seed=3, workers=True)
+    assert torch.equal(a.reset()["desired_goal"], b.reset()["desired_goal"])
+    a.close()
+    b.close()

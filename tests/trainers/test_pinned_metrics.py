@@ -4,6 +4,10 @@ The refactor (agent module, builders, one loop with callbacks, torchrl collector
 what a seeded run does: every metric equals the recorded one, up to float32 rounding of the loss
 aggregation (per-update losses are now averaged as a stacked TensorDict). Time metrics and the
 proposal latency are machine-dependent and not compared.
+
+The three Fetch cases were re-recorded on 2026-12-15, when the copies of a gymnasium-robotics env
+moved from seeds ``seed + i`` to torchrl's seed chain (run seeds no longer share env streams);
+the maze cases are still the original recordings.
 """
 
 from __future__ import annotations

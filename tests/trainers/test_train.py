@@ -84,7 +84,7 @@ def test_fetch_reach_learns(compose, tmp_path, seed):
     """Every seed: the default ``vds-train`` run (FetchReach, 5 epochs of 10 cycles, Baselines schedule)
     ends with a policy that meets >= 0.9 of 100 evaluation goals.
 
-    Measured (100 episodes after each epoch, 1 thread), seeds 0-3: 0.76 0.82 0.98 0.96 1.00 /
+    Measured (100 episodes after each epoch, 1 thread; before the env seed-chain change), seeds 0-3: 0.76 0.82 0.98 0.96 1.00 /
     0.91 0.79 0.91 0.99 1.00 / 0.67 0.92 1.00 0.99 1.00 / 0.65 0.83 0.98 1.00 1.00. Two epochs are
     not enough for every seed (0.79-0.92), three are (0.91-1.00); the learner is robust at the default
     budget, so that is what is checked, for every seed rather than a chosen one.

@@ -223,9 +223,15 @@ class RoboticsGoalEnv(EnvBase):
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
     def _set_seed(self, seed: int | None) -> None:
-        # each copy gets its own stream (seed + i); gymnasium seeds np_random through reset
-        for i, sim in enumerate(self._sims):
-            sim.reset(seed=None if seed is None else int(seed) + i)
+        # copy i is seeded with the i-th link of torchrl's seed chain (seed, g(seed), g(g(seed)), ...), as
+        # ParallelEnv seeds its workers: seed + i would give run seed 1's first copy the stream of run
+        # seed 0's second one. gymnasium seeds np_random through reset.
+        from torchrl._utils import seed_generator
+
+        copy_seed = None if seed is None else int(seed)
+        for sim in self._sims:
+            sim.reset(seed=copy_seed)
+            copy_seed = None if copy_seed is None else seed_generator(copy_seed)
         self._candidate_rng = np.random.default_rng(None if seed is None else int(seed) + 7_919)
 
     def sample_goal_candidates(self, n: int) -> torch.Tensor:
