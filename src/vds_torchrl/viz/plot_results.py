@@ -56,6 +56,7 @@ from vds_torchrl.viz.results import (
     summary_rows,
     task_sort_key,
     trailing_mean,
+    unequal_budget_notes,
 )
 from vds_torchrl.viz.statistics import (
     AGGREGATE,
@@ -191,22 +192,6 @@ def markdown_table(
         )
         notes += [f"{n[0].upper()}{n[1:]}." for n in stats.notes]
     return "\n".join(lines) + "\n\n" + "\n".join(notes) + "\n"
-
-
-def unequal_budget_notes(rows: list[dict]) -> list[str]:
-    """A warning per task whose methods' "final" values sit at different env_steps (a run still going, or stopped)."""
-    by_task: dict[str, dict[str, int]] = {}
-    for r in rows:
-        if r["task"] != AGGREGATE and r.get("final_env_steps") is not None:
-            by_task.setdefault(r["task"], {})[r["method"]] = int(r["final_env_steps"])
-    notes = []
-    for task, steps in by_task.items():
-        if len(set(steps.values())) > 1:
-            shown = ", ".join(f"{m} {s:,}" for m, s in steps.items())
-            notes.append(
-                f"**{task}: the methods' final values are at different env_steps** ({shown}); compare with care."
-            )
-    return notes
 
 
 def _estimate_cell(row: dict, key: str) -> str:

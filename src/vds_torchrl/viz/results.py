@@ -75,6 +75,8 @@ IGNORED_OVERRIDES = {
 # viz.*: figures restore every RNG stream they touch, so they cannot change a curve
 IGNORED_PREFIXES = ("hydra.", "hydra/", "logger.", "env.", "viz.")
 
+AGGREGATE = "aggregate"  # task (and env) of the summary rows over all tasks (rliable statistics)
+
 
 @dataclass
 class Run:
@@ -374,3 +376,19 @@ def summary_rows(curves: list[Curve], thresholds: tuple[float, ...] = (0.5, 0.9)
             row[steps_column(t)] = None if hit is None else int(hit)
         rows.append(row)
     return rows
+
+
+def unequal_budget_notes(rows: list[dict]) -> list[str]:
+    """A warning per task whose methods' "final" values sit at different env_steps (a run still going, or stopped)."""
+    by_task: dict[str, dict[str, int]] = {}
+    for r in rows:
+        if r["task"] != AGGREGATE and r.get("final_env_steps") is not None:
+            by_task.setdefault(r["task"], {})[r["method"]] = int(r["final_env_steps"])
+    notes = []
+    for task, steps in by_task.items():
+        if len(set(steps.values())) > 1:
+            shown = ", ".join(f"{m} {s:,}" for m, s in steps.items())
+            notes.append(
+                f"**{task}: the methods' final values are at different env_steps** ({shown}); compare with care."
+            )
+    return notes

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vds_torchrl.viz.results import Curve, area_under_curve, line_sort_key
+from vds_torchrl.viz.results import AGGREGATE, Curve, area_under_curve, line_sort_key
 
 # the summary's columns, final success first, then the same for the AUC: stable names (tables are parsed)
 STAT_COLUMNS = (
@@ -48,7 +48,6 @@ STAT_COLUMNS = (
 )
 SCORES = {"": "final", "auc_": "auc"}  # column prefix -> score
 STAT_FIELDS = tuple(prefix + c for prefix in SCORES for c in STAT_COLUMNS)
-AGGREGATE = "aggregate"  # task (and env) of the rows over all tasks
 REFERENCE_CURRICULA = ("vds", "vds_light")  # the default reference: the first VDS variant present
 
 
