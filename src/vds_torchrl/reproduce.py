@@ -7,8 +7,8 @@ One command:
    checkpoint (finished runs print "nothing left to train" and cost nothing);
 2. ``vds-plot``: curves with bands, ``summary.md``/``summary.csv`` with the rliable statistics
    and the performance profile in ``docs/results/<stage>/plots``;
-3. copies the goal-space figures of seed 0 of each (env, curriculum) at three points of
-   training (first, middle, last written) into ``docs/results/<stage>/figures``;
+3. links the goal-space figures of seed 0 of each (env, curriculum) at three points of
+   training (first, median, last written) from the page;
 4. writes the stage's table between ``<!-- vds-reproduce:<stage> -->`` markers of
    ``docs/results/README.md`` (a new section at the end the first time).
 
@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -130,21 +129,18 @@ def train_command(sweep: tuple[str, ...], runs: Path, jobs: int, extra: list[str
     return cmd + list(extra)
 
 
-def copy_goal_figures(runs: Path, out: Path, points: int = 3) -> list[Path]:
-    """Seed 0's goal-space figures of every (env, curriculum): first, middle and last written."""
-    copied = []
+def pick_goal_figures(runs: Path, points: int = 3) -> list[Path]:
+    """Seed 0's goal-space figures of every (env, curriculum): first, median and last written.
+
+    The page links them where the run wrote them (no copies: the run folders are committed anyway).
+    """
+    picked = []
     for seed_dir in sorted(runs.glob("*/*/seed=0")):
         figures = sorted((seed_dir / "figures").glob("goal_space_epoch*.png"))
-        if not figures:
-            continue
-        picks = sorted({0, (len(figures) - 1) // 2, len(figures) - 1})[:points]
-        env, curriculum = seed_dir.parent.parent.name, seed_dir.parent.name
-        out.mkdir(parents=True, exist_ok=True)
-        for i in picks:
-            target = out / f"{env}_{curriculum}_{figures[i].stem.removeprefix('goal_space_')}.png"
-            shutil.copyfile(figures[i], target)
-            copied.append(target)
-    return copied
+        if figures:
+            picks = sorted({0, (len(figures) - 1) // 2, len(figures) - 1})[:points]
+            picked += [figures[i] for i in picks]
+    return picked
 
 
 def cpu_hours(runs: Path) -> float:
@@ -186,11 +182,14 @@ def section_text(stage: str, spec: Stage, plots: Path, figures: list[Path], hour
     curves = sorted(p.relative_to(root).as_posix() for p in plots.glob("*.png"))
     lines += [f"![{Path(c).stem}]({c})" for c in curves]
     if figures:
-        lines += [
-            "",
-            "Goal-space figures (seed 0): "
-            + ", ".join(f"[{p.stem}]({p.relative_to(root).as_posix()})" for p in figures),
+        # e.g. [maze_a/mega epoch0016](curricula/runs/maze_a/mega/seed=0/figures/goal_space_epoch0016.png)
+        name = "{}/{} {}".format
+        links = [
+            f"[{name(p.parents[3].name, p.parents[2].name, p.stem.removeprefix('goal_space_'))}]"
+            f"({p.relative_to(root).as_posix()})"
+            for p in figures
         ]
+        lines += ["", "Goal-space figures (seed 0): " + ", ".join(links)]
     return "\n".join(lines)
 
 
@@ -233,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     status = plot_main([str(runs), "--out", str(plots), "--stats-reps", str(args.stats_reps), *spec.plot_args])
     if status != 0:
         return status
-    figures = copy_goal_figures(runs, out / "figures")
+    figures = pick_goal_figures(runs)
     readme = args.results / "README.md"
     section = section_text(args.stage, spec, plots, figures, cpu_hours(runs), args.results)
     if failed:

@@ -59,9 +59,11 @@ def test_stage_trains_resumes_and_regenerates_its_page(tmp_path, tiny_stage):
     assert epochs == {f"maze_a/{c}/seed={s}": 2 for c in ("uniform", "vds_light") for s in (0, 1)}
     summary = (tmp_path / "tiny" / "plots" / "summary.csv").read_text().splitlines()[0].split(",")
     assert {"iqm", "iqm_ci_low", "iqm_ci_high", "p_improvement"} <= set(summary)
-    figures = sorted(p.name for p in (tmp_path / "tiny" / "figures").glob("*.png"))
-    assert figures == [f"maze_a_{c}_epoch{e:04d}.png" for c in ("uniform", "vds_light") for e in (1, 2)]
     text = readme.read_text()
+    for c in ("uniform", "vds_light"):  # seed 0's figures, linked where the run wrote them
+        for e in (1, 2):
+            link = f"tiny/runs/maze_a/{c}/seed=0/figures/goal_space_epoch{e:04d}.png"
+            assert f"({link})" in text and (tmp_path / link).is_file()
     assert "Hand-written text stays." in text and "## Tiny maze check" in text and "A note." in text
     assert text.count("<!-- vds-reproduce:tiny -->") == 1 and "IQM" in text
     # a second call resumes: nothing is retrained, the block is replaced rather than appended

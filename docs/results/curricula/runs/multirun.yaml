@@ -24,7 +24,7 @@ hydra:
       OPENBLAS_NUM_THREADS: '1'
     name: cli
     chdir: false
-    override_dirname: curriculum=uniform,vds_light,alp_gmm,covar_gmm,riac,goal_gan,mega,omega,env=maze_a,maze_b,experiment=paper_baselines,resume=auto,seed=0,trainer.n_epochs=50,trainer.progress_bar=false,viz.every=16
+    override_dirname: curriculum=uniform,vds_light,alp_gmm,covar_gmm,riac,goal_gan,mega,omega,env=maze_a,maze_b,experiment=paper_baselines,resume=auto,seed=1,trainer.n_epochs=50,trainer.progress_bar=false,viz.every=16
     id: ???
     num: ???
     config_name: config
@@ -149,7 +149,7 @@ hydra:
     - experiment=paper_baselines
     - env=maze_a,maze_b
     - curriculum=uniform,vds_light,alp_gmm,covar_gmm,riac,goal_gan,mega,omega
-    - seed=0
+    - seed=1
     - trainer.n_epochs=50
     - trainer.progress_bar=false
     - resume=auto
@@ -210,9 +210,14 @@ algo:
   replay_memory_budget_gb: 8.0
   batch_size: 256
   n_batches: 40
+  layer_norm: false
+  target_update_every: 0
+  warmup_steps: 0
+  random_steps: 0
   her:
     enabled: true
     replay_k: 4.0
+    actual_k: 0.0
   normalizer:
     eps: 0.01
     clip: 5.0
@@ -279,6 +284,6 @@ trainer:
 viz:
   every: 16
   grid: 41
-seed: 0
+seed: 1
 device: auto
 resume: auto

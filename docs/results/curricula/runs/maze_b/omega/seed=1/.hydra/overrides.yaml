@@ -1,0 +1,8 @@
+- env=maze_b
+- curriculum=omega
+- seed=1
+- experiment=paper_baselines
+- trainer.n_epochs=50
+- trainer.progress_bar=False
+- resume=auto
+- viz.every=16
