@@ -25,6 +25,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 HER_TESTS = "tests/replay/test_her.py"
 EXPLORATION_TESTS = "tests/modules/test_exploration.py"
+ANT_TESTS = "tests/envs/test_ant_maze.py"
+ROBOTICS_TESTS = "tests/envs/test_robotics_env.py"
 
 
 def replace_in_method(cls, name: str, edits: list[tuple[str, str]]) -> None:
@@ -108,14 +110,41 @@ def exploration_swapped_at_agent() -> None:
     )
 
 
+def ant_without_position() -> None:
+    """The Ant's policy observation drops its (x, y) again (the env's own observation lacks it)."""
+    from vds_torchrl.envs.ant_maze import AntMazeGoalEnv
+
+    AntMazeGoalEnv.observe_achieved_goal = False
+
+
+def ant_marker_not_moved() -> None:
+    """An injected goal reaches the simulator's reward but not its target marker."""
+    from vds_torchrl.envs.ant_maze import AntMazeGoalEnv
+
+    replace_in_method(AntMazeGoalEnv, "_set_simulator_goal", [("sim.update_target_site_pos()", "pass")])
+
+
+def env_copies_seeded_seed_plus_i() -> None:
+    """Copy i seeded with seed + i: run seed 1's first copy replays run seed 0's second."""
+    from vds_torchrl.envs.robotics import RoboticsGoalEnv
+
+    replace_in_method(RoboticsGoalEnv, "_set_seed", [("seed_generator(copy_seed)", "copy_seed + 1")])
+
+
 # name -> (patch, test files run against it); "none" is the unmutated code, which must pass
 MUTANTS = {
-    "none": (lambda: None, [HER_TESTS, EXPLORATION_TESTS]),
+    "none": (lambda: None, [HER_TESTS, EXPLORATION_TESTS, ANT_TESTS, ROBOTICS_TESTS]),
     "future-offset-rand**3": (future_offset_cubed, [HER_TESTS]),
     "reward-from-ag_t": (reward_from_ag_t, [HER_TESTS]),
     "exploration-swapped-in-forward": (exploration_swapped_in_forward, [EXPLORATION_TESTS]),
     "exploration-swapped-defaults": (exploration_swapped_defaults, [EXPLORATION_TESTS]),
     "exploration-swapped-at-agent": (exploration_swapped_at_agent, [EXPLORATION_TESTS]),
+    "ant-without-position": (ant_without_position, [ANT_TESTS]),
+    "ant-marker-not-moved": (ant_marker_not_moved, [ANT_TESTS]),
+    "env-copies-seeded-seed-plus-i": (
+        env_copies_seeded_seed_plus_i,
+        [ROBOTICS_TESTS + "::test_run_seeds_never_share_an_env_stream"],  # in-process: workers hang patched
+    ),
 }
 
 
