@@ -31,11 +31,8 @@ import numpy as np
 import torch
 
 from vds_torchrl.viz.goal_maps import (
-    goal_distribution,
-    goal_values,
-    policy_success,
+    lattice_panels,
     preserved_rng,
-    recent_training_goals,
 )
 
 __all__ = ["ANT_MAX_GRID", "AntGoalMaps", "ant_goal_maps", "ant_lattice", "is_ant_maze"]
@@ -113,20 +110,10 @@ def ant_goal_maps(trainer, grid: int = ANT_MAX_GRID, max_grid: int = ANT_MAX_GRI
     start = torch.as_tensor(_ask(env, "start_position"), dtype=torch.float32)
     x_axis, y_axis, goals = ant_lattice(space, min(int(grid), int(max_grid)))
     free = space.is_free(goals.reshape(-1, 2)).reshape(goals.shape[:2])  # [ny, nx]
-    free_goals = goals[free]  # [G, 2]: only free goals are rolled out and scored
     with preserved_rng(trainer):
-        success = policy_success(trainer, free_goals)
         # s0: a fresh reset of the training env (the next collection resets it again anyway)
         observation = env.reset().get(keys.observation)
     observation = observation.reshape(-1, observation.shape[-1])[0]
-    q, std, q_label = goal_values(trainer, observation, free_goals)
-    p, p_label = goal_distribution(trainer, std, free_goals.shape[0], device=q.device, goals=free_goals)
-
-    def scatter(values: torch.Tensor) -> np.ndarray:
-        out = np.full(tuple(free.shape), np.nan, dtype=np.float64)
-        out[free.numpy()] = values.detach().double().cpu().numpy()
-        return out
-
     # the layout is centred on the origin (gymnasium-robotics' Maze), each cell a square of the cells' side
     size = float((space.cell_high[0] - space.cell_low[0])[0])
     half_w, half_h = layout.shape[1] * size / 2.0, layout.shape[0] * size / 2.0
@@ -136,14 +123,7 @@ def ant_goal_maps(trainer, grid: int = ANT_MAX_GRID, max_grid: int = ANT_MAX_GRI
         x_axis=x_axis.numpy(),
         y_axis=y_axis.numpy(),
         goals=goals.numpy(),
-        free=free.numpy(),
-        success=scatter(success.float()),
-        q=scatter(q),
-        probability=scatter(p),
-        std=None if std is None else scatter(std),
-        q_label=q_label,
-        distribution_label=p_label,
-        recent_goals=recent_training_goals(trainer).numpy(),
+        **lattice_panels(trainer, free, goals[free], observation),
         start=start.numpy(),
         extent=(low[0], high[0], low[1], high[1]),
         layout=layout,

@@ -47,6 +47,7 @@ __all__ = [
     "goal_distribution",
     "goal_values",
     "grid_goals",
+    "lattice_panels",
     "is_fetch",
     "maze_goal_maps",
     "policy_success",
@@ -245,33 +246,44 @@ def maze_goal_maps(trainer, grid: int = 41) -> MazeGoalMaps:
     family = trainer.base_env.family
     axis, goals = grid_goals(grid)
     free = family.is_free(goals)  # [grid, grid]
-    free_goals = goals[free]  # [G, 2]: only free goals are rolled out and scored
-    with preserved_rng(trainer):
-        success = policy_success(trainer, free_goals)
     start = family.start.to(torch.float32)  # observation = position, so s0 is the start position
-    q, std, q_label = goal_values(trainer, start, free_goals)
-    p, p_label = goal_distribution(trainer, std, free_goals.shape[0], device=q.device, goals=free_goals)
-
-    def scatter(values: torch.Tensor) -> np.ndarray:
-        out = np.full((grid, grid), np.nan, dtype=np.float64)
-        out[free.numpy()] = values.detach().double().cpu().numpy()
-        return out
-
     return MazeGoalMaps(
         maze=family.maze_name,
         axis=axis.numpy(),
         goals=goals.numpy(),
-        free=free.numpy(),
-        success=scatter(success.float()),
-        q=scatter(q),
-        probability=scatter(p),
-        std=None if std is None else scatter(std),
-        q_label=q_label,
-        distribution_label=p_label,
-        recent_goals=recent_training_goals(trainer).numpy(),
+        **lattice_panels(trainer, free, goals[free], start),
         start=start.numpy(),
         layout=family.layout.numpy(),
     )
+
+
+@torch.no_grad()
+def lattice_panels(trainer, free: torch.Tensor, free_goals: torch.Tensor, observation: torch.Tensor) -> dict:
+    """The panels every lattice figure shares (2-d and Ant mazes), NaN off the ``free`` mask.
+
+    ``free_goals`` are the lattice goals where ``free`` is set, in its order; ``observation`` is s0.
+    """
+    with preserved_rng(trainer):
+        success = policy_success(trainer, free_goals)
+    q, std, q_label = goal_values(trainer, observation, free_goals)
+    p, p_label = goal_distribution(trainer, std, free_goals.shape[0], device=q.device, goals=free_goals)
+    mask = free.numpy()
+
+    def scatter(values: torch.Tensor) -> np.ndarray:
+        out = np.full(mask.shape, np.nan, dtype=np.float64)
+        out[mask] = values.detach().double().cpu().numpy()
+        return out
+
+    return {
+        "free": mask,
+        "success": scatter(success.float()),
+        "q": scatter(q),
+        "probability": scatter(p),
+        "std": None if std is None else scatter(std),
+        "q_label": q_label,
+        "distribution_label": p_label,
+        "recent_goals": recent_training_goals(trainer).numpy(),
+    }
 
 
 def frontier_mass(maps: MazeGoalMaps) -> tuple[float, float]:
