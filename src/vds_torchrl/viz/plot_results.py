@@ -63,6 +63,7 @@ from vds_torchrl.viz.statistics import (
     Statistics,
     compute_statistics,
     performance_profile_figure,
+    save_figure,
     scores_from_curves,
     with_statistics,
 )
@@ -263,14 +264,7 @@ def plot_curves(
     )
     fig.suptitle(f"{metric} (mean, {ci:g}% bootstrap CI over seeds)", fontsize=11)
     fig.tight_layout(rect=(0, legend_h / height, 1, 1 - 0.3 / height))
-    out_base.parent.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for fmt in formats:
-        path = out_base.with_suffix(f".{fmt}")
-        fig.savefig(path, dpi=150)
-        paths.append(path)
-    plt.close(fig)
-    return paths
+    return save_figure(fig, out_base, formats)
 
 
 # ---------------------------------------------------------------------------- CLI

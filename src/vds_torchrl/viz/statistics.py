@@ -306,6 +306,13 @@ def performance_profile_figure(
     n_tasks = len({s.task for s in scores})
     ax.set_title(f"performance profile over {n_tasks} task{'s' * (n_tasks > 1)} ({ci:g}% stratified CI)", fontsize=10)
     fig.tight_layout()
+    return save_figure(fig, out_base, formats)
+
+
+def save_figure(fig, out_base: Path, formats: tuple[str, ...]) -> list[Path]:
+    """Write ``fig`` as ``out_base.<fmt>`` for every format (150 dpi), close it; returns the paths (vds-plot's figures)."""
+    import matplotlib.pyplot as plt
+
     out_base.parent.mkdir(parents=True, exist_ok=True)
     paths = []
     for fmt in formats:
