@@ -2,28 +2,88 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 from tensordict import TensorDict, TensorDictBase
+from torchrl.objectives import SoftUpdate
+
+from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+from vds_torchrl.modules.precision import FP32, Autocast
+
+if TYPE_CHECKING:
+    from torchrl.envs import EnvBase
 
 
-def twin_critic_parts(algo, env, device, keys):
-    """``(dims, normaliser, twin critics)``: what the twin-critic agents (TD3, SAC) build alike from ``cfg.algo``."""
-    from vds_torchrl.envs.specs import GoalEnvDims
-    from vds_torchrl.modules.networks import make_normalizer_module
+def twin_critics(algo, dims, device, keys) -> list:
+    """The two critics of the twin-critic agents (TD3, SAC), shaped by ``cfg.algo``, on ``device``."""
     from vds_torchrl.modules.twin import make_twin_critics
 
-    dims = GoalEnvDims.from_env(env, keys)
-    obs, goal, act, max_u = dims.observation, dims.goal, dims.action, dims.max_action
-    n = algo.normalizer
-    normalizer = make_normalizer_module(obs, goal, n.eps, n.clip, n.clip_obs, keys).to(device)
-    critics = [c.to(device) for c in make_twin_critics(obs, goal, act, max_u, algo.hidden, algo.layers, keys)]
-    return dims, normalizer, critics
+    sizes = dims.observation, dims.goal, dims.action, dims.max_action
+    return [c.to(device) for c in make_twin_critics(*sizes, algo.hidden, algo.layers, keys)]
 
 
 class GoalAgent:
-    """Base of the agents (DDPG, TD3, SAC). Subclasses set ``autocast``, ``normalizer``, ``policy``
-    (deterministic: normalises and acts), ``critic`` (writes ``state_action_value``; twin agents: the
-    minimum of both), ``loss`` (with ``keys``), ``actor_optim`` and ``critic_optim``."""
+    """Base of the agents (DDPG, TD3, SAC). Subclasses call ``__init__`` and set ``policy``
+    (deterministic: normalises and acts), ``explore_policy`` and ``critic`` (writes
+    ``state_action_value``; twin agents: the minimum of both), and build themselves in :meth:`from_parts`.
+
+    Args:
+        normalizer, actor: the agent's normaliser module and actor.
+        loss: its torchrl loss (with ``keys``), which owns the actor's and the critics' parameters.
+        critic_params: the loss's critic parameters (DDPG's ``value_network_params``, the twin
+            agents' ``qvalue_network_params``).
+        lr_actor, lr_critic: the two Adams' learning rates.
+        polyak: the target networks' soft-update rate (``target_updater``).
+        autocast: precision of the networks in ``update()`` (``trainer.precision``).
+    """
+
+    def __init__(
+        self,
+        normalizer,
+        actor,
+        loss,
+        critic_params,
+        lr_actor: float,
+        lr_critic: float,
+        polyak: float,
+        autocast: Autocast,
+    ) -> None:
+        self.autocast = autocast
+        self.normalizer, self.actor, self.loss = normalizer, actor, loss
+        # fused Adam: one kernel for all parameters, ~8% off a 3x256 update on CPU
+        self.actor_optim = torch.optim.Adam(loss.actor_network_params.values(True, True), lr=lr_actor, fused=True)
+        self.critic_optim = torch.optim.Adam(critic_params.values(True, True), lr=lr_critic, fused=True)
+        self.target_updater = SoftUpdate(loss, eps=polyak)
+
+    @classmethod
+    def from_config(
+        cls,
+        algo,
+        env: EnvBase,
+        gamma: float,
+        device: torch.device,
+        keys: GoalKeys = DEFAULT_KEYS,
+        autocast: Autocast = FP32,
+        compile: bool = False,
+    ):
+        """Build from ``cfg.algo`` with the sizes of ``env``'s specs (``compile``: ``trainer.compile``).
+
+        The sizes and the normaliser are built alike for every agent; :meth:`from_parts` builds the rest.
+        """
+        from vds_torchrl.envs.specs import GoalEnvDims
+        from vds_torchrl.modules.networks import make_normalizer_module
+
+        dims = GoalEnvDims.from_env(env, keys)
+        n = algo.normalizer
+        normalizer = make_normalizer_module(dims.observation, dims.goal, n.eps, n.clip, n.clip_obs, keys).to(device)
+        return cls.from_parts(algo, dims, normalizer, gamma, device, keys, autocast, compile)
+
+    @classmethod
+    def from_parts(cls, algo, dims, normalizer, gamma, device, keys, autocast, compile):
+        """The agent around ``normalizer``: its networks and loss from ``cfg.algo``, sized by ``dims``
+        (a ``GoalEnvDims``); the other arguments are :meth:`from_config`'s."""
+        raise NotImplementedError
 
     def _loss_forward(self, batch: TensorDictBase) -> TensorDictBase:
         with self.autocast():  # bf16 matrix products when trainer.precision asks; the losses come out fp32

@@ -5,15 +5,11 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictSequential
-from torchrl.envs import EnvBase
-from torchrl.objectives import SoftUpdate
 
 from vds_torchrl.algorithms.base import GoalAgent
-from vds_torchrl.envs.specs import GoalEnvDims
-from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.compile import CompiledOrEager, keep
 from vds_torchrl.modules.exploration import EpsilonGaussianExploration
-from vds_torchrl.modules.networks import make_actor, make_critic, make_normalizer_module, make_policy
+from vds_torchrl.modules.networks import make_actor, make_critic, make_policy
 from vds_torchrl.modules.precision import FP32, Autocast
 from vds_torchrl.objectives.ddpg import HERDDPGLoss
 
@@ -42,34 +38,18 @@ class DDPGAgent(GoalAgent):
         device: torch.device | str = "cpu",
         target_update_every: int = 0,
     ) -> None:
-        self.autocast = autocast  # precision of the networks in update() (trainer.precision)
-        self.normalizer, self.actor, self.critic, self.loss = normalizer, actor, critic, loss
+        super().__init__(normalizer, actor, loss, loss.value_network_params, lr_actor, lr_critic, polyak, autocast)
+        self.critic = critic
         self.policy = make_policy(normalizer, actor)
         self.explore_policy = TensorDictSequential(self.policy, exploration)
-        # fused Adam: one kernel for all parameters, ~8% off a 3x256 update on CPU
-        self.actor_optim = torch.optim.Adam(loss.actor_network_params.values(True, True), lr=lr_actor, fused=True)
-        self.critic_optim = torch.optim.Adam(loss.value_network_params.values(True, True), lr=lr_critic, fused=True)
-        self.target_updater = SoftUpdate(loss, eps=polyak)
         self.target_update_every = int(target_update_every)
         self.updates = 0  # update() calls so far (checkpointed: the target schedule survives a resume)
         self._losses = CompiledOrEager(self._loss_forward, compile, torch.device(device), "DDPG update")
 
     @classmethod
-    def from_config(
-        cls,
-        algo,
-        env: EnvBase,
-        gamma: float,
-        device: torch.device,
-        keys: GoalKeys = DEFAULT_KEYS,
-        autocast: Autocast = FP32,
-        compile: bool = False,
-    ):
-        """Build from ``cfg.algo`` with the sizes of ``env``'s specs (``compile``: ``trainer.compile``)."""
-        dims = GoalEnvDims.from_env(env, keys)
+    def from_parts(cls, algo, dims, normalizer, gamma, device, keys, autocast, compile):
+        """DDPG's actor, critic, exploration and loss from ``cfg.algo`` (:meth:`GoalAgent.from_config`)."""
         obs, goal, act, max_u = dims.observation, dims.goal, dims.action, dims.max_action
-        n = algo.normalizer
-        normalizer = make_normalizer_module(obs, goal, n.eps, n.clip, n.clip_obs, keys).to(device)
         ln = algo.layer_norm
         actor = make_actor(obs, goal, act, max_u, algo.hidden, algo.layers, keys, layer_norm=ln).to(device)
         critic = make_critic(obs, goal, act, max_u, algo.hidden, algo.layers, keys, layer_norm=ln).to(device)

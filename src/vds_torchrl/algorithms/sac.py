@@ -5,12 +5,9 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictSequential
-from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType
-from torchrl.objectives import SoftUpdate
 
-from vds_torchrl.algorithms.base import GoalAgent, twin_critic_parts
-from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+from vds_torchrl.algorithms.base import GoalAgent, twin_critics
 from vds_torchrl.modules.compile import CompiledOrEager, keep
 from vds_torchrl.modules.exploration import EpsilonGaussianExploration
 from vds_torchrl.modules.precision import FP32, Autocast
@@ -43,33 +40,20 @@ class SACAgent(GoalAgent):
         compile: bool = False,
         device: torch.device | str = "cpu",
     ) -> None:
-        self.autocast = autocast  # precision of the networks in update() (trainer.precision)
-        self.normalizer, self.actor, self.loss = normalizer, actor, loss
+        super().__init__(normalizer, actor, loss, loss.qvalue_network_params, lr_actor, lr_critic, polyak, autocast)
         self.critic = TwinQMin(loss, loss.keys)
         self.policy = TensorDictSequential(normalizer, FixedExploration(actor, ExplorationType.DETERMINISTIC))
         sampling = [normalizer, FixedExploration(actor, ExplorationType.RANDOM)]
         self.explore_policy = TensorDictSequential(*sampling, *([exploration] if exploration is not None else []))
-        self.actor_optim = torch.optim.Adam(loss.actor_network_params.values(True, True), lr=lr_actor, fused=True)
-        self.critic_optim = torch.optim.Adam(loss.qvalue_network_params.values(True, True), lr=lr_critic, fused=True)
         # fixed_alpha: log_alpha is a buffer, nothing to optimise
         learned = isinstance(loss.log_alpha, torch.nn.Parameter)
         self.alpha_optim = torch.optim.Adam([loss.log_alpha], lr=lr_alpha) if learned else None
-        self.target_updater = SoftUpdate(loss, eps=polyak)
         self._losses = CompiledOrEager(self._loss_forward, compile, torch.device(device), "SAC update")
 
     @classmethod
-    def from_config(
-        cls,
-        algo,
-        env: EnvBase,
-        gamma: float,
-        device: torch.device,
-        keys: GoalKeys = DEFAULT_KEYS,
-        autocast: Autocast = FP32,
-        compile: bool = False,
-    ):
-        """Build from ``cfg.algo`` (a ``SACConfig``) with the sizes of ``env``'s specs."""
-        dims, normalizer, critics = twin_critic_parts(algo, env, device, keys)
+    def from_parts(cls, algo, dims, normalizer, gamma, device, keys, autocast, compile):
+        """SAC's twin critics, tanh-Normal actor, exploration and loss from ``cfg.algo`` (a ``SACConfig``)."""
+        critics = twin_critics(algo, dims, device, keys)
         obs, goal, act, max_u = dims.observation, dims.goal, dims.action, dims.max_action
         actor = make_tanh_normal_actor(obs, goal, act, max_u, algo.hidden, algo.layers, keys).to(device)
         e = algo.exploration

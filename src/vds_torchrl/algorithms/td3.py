@@ -5,11 +5,8 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictSequential
-from torchrl.envs import EnvBase
-from torchrl.objectives import SoftUpdate
 
-from vds_torchrl.algorithms.base import GoalAgent, twin_critic_parts
-from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
+from vds_torchrl.algorithms.base import GoalAgent, twin_critics
 from vds_torchrl.modules.compile import CompiledOrEager, keep
 from vds_torchrl.modules.exploration import EpsilonGaussianExploration
 from vds_torchrl.modules.networks import make_actor, make_policy
@@ -42,14 +39,10 @@ class TD3Agent(GoalAgent):
         compile: bool = False,
         device: torch.device | str = "cpu",
     ) -> None:
-        self.autocast = autocast  # precision of the networks in update() (trainer.precision)
-        self.normalizer, self.actor, self.loss = normalizer, actor, loss
+        super().__init__(normalizer, actor, loss, loss.qvalue_network_params, lr_actor, lr_critic, polyak, autocast)
         self.critic = TwinQMin(loss, loss.keys)
         self.policy = make_policy(normalizer, actor)
         self.explore_policy = TensorDictSequential(self.policy, exploration)
-        self.actor_optim = torch.optim.Adam(loss.actor_network_params.values(True, True), lr=lr_actor, fused=True)
-        self.critic_optim = torch.optim.Adam(loss.qvalue_network_params.values(True, True), lr=lr_critic, fused=True)
-        self.target_updater = SoftUpdate(loss, eps=polyak)
         self.policy_delay = int(policy_delay)
         self.updates = 0  # update() calls so far (checkpointed: the actor's turn survives a resume)
         self._last_loss_actor = torch.zeros((), device=device)
@@ -58,18 +51,9 @@ class TD3Agent(GoalAgent):
         self._losses = CompiledOrEager(self._loss_forward, compile, device, "TD3 update")
 
     @classmethod
-    def from_config(
-        cls,
-        algo,
-        env: EnvBase,
-        gamma: float,
-        device: torch.device,
-        keys: GoalKeys = DEFAULT_KEYS,
-        autocast: Autocast = FP32,
-        compile: bool = False,
-    ):
-        """Build from ``cfg.algo`` (a ``TD3Config``) with the sizes of ``env``'s specs."""
-        dims, normalizer, critics = twin_critic_parts(algo, env, device, keys)
+    def from_parts(cls, algo, dims, normalizer, gamma, device, keys, autocast, compile):
+        """TD3's twin critics, actor, exploration and loss from ``cfg.algo`` (a ``TD3Config``)."""
+        critics = twin_critics(algo, dims, device, keys)
         obs, goal, act, max_u = dims.observation, dims.goal, dims.action, dims.max_action
         actor = make_actor(obs, goal, act, max_u, algo.hidden, algo.layers, keys).to(device)
         exploration = EpsilonGaussianExploration(max_u, algo.exploration.noise_eps, algo.exploration.random_eps, keys)

@@ -24,7 +24,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
 from vds_torchrl.curriculum.teacher import BoxTeacher, BoxTeacherCurriculum
-from vds_torchrl.keys import DEFAULT_KEYS
+from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 
 #: salt of the teacher's random stream (:func:`~vds_torchrl.curriculum.teacher.teacher_rng`)
 ALP_GMM_SALT = 1_001
@@ -326,17 +326,7 @@ class ALPGMMTeacher(GMMTeacher):
         self._build_tree(int(state["tree_size"]))
 
 
-def make_alp_gmm_curriculum(
-    cfg,
-    env,
-    agent=None,
-    replay=None,
-    gamma=None,
-    device="cpu",
-    keys=DEFAULT_KEYS,
-    autocast=None,
-    **_,
-) -> BoxTeacherCurriculum:
+def make_alp_gmm_curriculum(cfg, env, *, device="cpu", keys: GoalKeys = DEFAULT_KEYS, **_) -> BoxTeacherCurriculum:
     """ALP-GMM in the env's goal box, settings from ``cfg.curriculum`` (checked at start)."""
     settings = gmm_settings(cfg.curriculum)
     return BoxTeacherCurriculum.in_goal_box(

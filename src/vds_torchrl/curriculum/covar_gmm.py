@@ -16,7 +16,7 @@ import numpy as np
 
 from vds_torchrl.curriculum.alp_gmm import GMMTeacher, gmm_settings, state_array, state_tensor
 from vds_torchrl.curriculum.teacher import BoxTeacherCurriculum
-from vds_torchrl.keys import DEFAULT_KEYS
+from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 
 #: salt of the teacher's random stream (:func:`~vds_torchrl.curriculum.teacher.teacher_rng`)
 COVAR_GMM_SALT = 1_002
@@ -63,17 +63,7 @@ class CovarGMMTeacher(GMMTeacher):
         super().load_state_dict(state)
 
 
-def make_covar_gmm_curriculum(
-    cfg,
-    env,
-    agent=None,
-    replay=None,
-    gamma=None,
-    device="cpu",
-    keys=DEFAULT_KEYS,
-    autocast=None,
-    **_,
-) -> BoxTeacherCurriculum:
+def make_covar_gmm_curriculum(cfg, env, *, device="cpu", keys: GoalKeys = DEFAULT_KEYS, **_) -> BoxTeacherCurriculum:
     """Covar-GMM in the env's goal box, settings from ``cfg.curriculum`` (checked at start)."""
     c = cfg.curriculum
 

@@ -262,17 +262,7 @@ class GoalGANTeacher(BoxTeacher):
         self.d_loss, self.g_loss, self.goid_share = (float(v) for v in state["losses"])
 
 
-def make_goal_gan_curriculum(
-    cfg,
-    env,
-    agent=None,
-    replay=None,
-    gamma=None,
-    device="cpu",
-    keys: GoalKeys = DEFAULT_KEYS,
-    autocast=None,
-    **_,
-) -> BoxTeacherCurriculum:
+def make_goal_gan_curriculum(cfg, env, *, device="cpu", keys: GoalKeys = DEFAULT_KEYS, **_) -> BoxTeacherCurriculum:
     """Build GoalGAN from ``cfg.curriculum`` (``goid_*``, ``gan_*``) in the env's goal box; its GAN runs on CPU."""
     c = cfg.curriculum
 

@@ -185,17 +185,7 @@ class RIACTeacher(BoxTeacher):
         self.splits = int(state["splits"])
 
 
-def make_riac_curriculum(
-    cfg,
-    env,
-    agent=None,
-    replay=None,
-    gamma=None,
-    device="cpu",
-    keys: GoalKeys = DEFAULT_KEYS,
-    autocast=None,
-    **_,
-) -> BoxTeacherCurriculum:
+def make_riac_curriculum(cfg, env, *, device="cpu", keys: GoalKeys = DEFAULT_KEYS, **_) -> BoxTeacherCurriculum:
     """Build RIAC from ``cfg.curriculum`` (``random_ratio``, ``region_*``) in the env's goal box."""
     c = cfg.curriculum
 

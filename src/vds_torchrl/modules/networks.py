@@ -20,9 +20,15 @@ def xavier_init_(module: nn.Module) -> nn.Module:
     return module
 
 
-def _norm(hidden: int, layer_norm: bool) -> dict:
-    """torchrl ``MLP`` kwargs: LayerNorm after each hidden Linear, before its ReLU (mrl's ``FCBody``), or none."""
-    return {"norm_class": nn.LayerNorm, "norm_kwargs": {"normalized_shape": hidden}} if layer_norm else {}
+def baselines_mlp(in_dim: int, out_dim: int, hidden: int, layers: int, layer_norm: bool = False) -> MLP:
+    """``layers`` hidden ReLU layers of ``hidden`` units, Glorot-initialised (:func:`xavier_init_`).
+
+    ``layer_norm``: LayerNorm after each hidden Linear, before its ReLU (mrl's ``FCBody``).
+    """
+    norm = {"norm_class": nn.LayerNorm, "norm_kwargs": {"normalized_shape": hidden}} if layer_norm else {}
+    return xavier_init_(
+        MLP(in_features=in_dim, out_features=out_dim, num_cells=[hidden] * layers, activation_class=nn.ReLU, **norm)
+    )
 
 
 class DeterministicActorNet(nn.Module):
@@ -32,15 +38,7 @@ class DeterministicActorNet(nn.Module):
         self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float, layer_norm: bool = False
     ) -> None:
         super().__init__()
-        self.mlp = xavier_init_(
-            MLP(
-                in_features=in_dim,
-                out_features=action_dim,
-                num_cells=[hidden] * layers,
-                activation_class=nn.ReLU,
-                **_norm(hidden, layer_norm),
-            )
-        )
+        self.mlp = baselines_mlp(in_dim, action_dim, hidden, layers, layer_norm)
         self.max_action = max_action
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -55,15 +53,7 @@ class QNet(nn.Module):
         self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float, layer_norm: bool = False
     ) -> None:
         super().__init__()
-        self.mlp = xavier_init_(
-            MLP(
-                in_features=in_dim + action_dim,
-                out_features=1,
-                num_cells=[hidden] * layers,
-                activation_class=nn.ReLU,
-                **_norm(hidden, layer_norm),
-            )
-        )
+        self.mlp = baselines_mlp(in_dim + action_dim, 1, hidden, layers, layer_norm)
         self.max_action = max_action
 
     def forward(self, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:

@@ -13,10 +13,10 @@ from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictModu
 from torch import nn
 from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
-from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
+from torchrl.modules import ProbabilisticActor, TanhNormal
 
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
-from vds_torchrl.modules.networks import xavier_init_
+from vds_torchrl.modules.networks import baselines_mlp
 
 #: where the actor writes its distribution parameters (read by its TanhNormal)
 LOC, SCALE = "loc", "scale"
@@ -27,9 +27,7 @@ class GaussianActorNet(nn.Module):
 
     def __init__(self, in_dim: int, action_dim: int, hidden: int, layers: int) -> None:
         super().__init__()
-        self.mlp = xavier_init_(
-            MLP(in_features=in_dim, out_features=2 * action_dim, num_cells=[hidden] * layers, activation_class=nn.ReLU)
-        )
+        self.mlp = baselines_mlp(in_dim, 2 * action_dim, hidden, layers)
         self.extract = NormalParamExtractor(scale_mapping="biased_softplus_1.0", scale_lb=0.1)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -10,18 +10,10 @@ from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.networks import make_critic
 
 
-def make_twin_critics(
-    obs_dim: int,
-    goal_dim: int,
-    action_dim: int,
-    max_action: float,
-    hidden: int = 256,
-    layers: int = 3,
-    keys: GoalKeys = DEFAULT_KEYS,
-    n: int = 2,
-) -> list[TensorDictModule]:
-    """``n`` Baselines critics, each with its own Glorot initialisation (torchrl's losses stack them)."""
-    return [make_critic(obs_dim, goal_dim, action_dim, max_action, hidden, layers, keys) for _ in range(n)]
+def make_twin_critics(*critic_args, n: int = 2, **critic_kwargs) -> list[TensorDictModule]:
+    """``n`` Baselines critics (:func:`~vds_torchrl.modules.networks.make_critic` of the arguments),
+    each with its own Glorot initialisation (torchrl's losses stack them)."""
+    return [make_critic(*critic_args, **critic_kwargs) for _ in range(n)]
 
 
 class TwinQMin(TensorDictModuleBase):

@@ -137,11 +137,16 @@ def _maze_panel(
     ax.set_xlim(-1, 1)
     ax.set_ylim(1, -1)
     ax.set_aspect("equal")
+    _label_panel(fig, ax, im, title, "goal x[1] (maze column)", "goal x[0] (maze row)", cbar_label)
+
+
+def _label_panel(fig, ax, mappable, title: str, xlabel: str, ylabel: str, cbar_label: str) -> None:
+    """Title, axis labels and colour bar of one goal-map panel, in the fonts every panel here uses."""
     ax.set_title(title, fontsize=9.5)
-    ax.set_xlabel("goal x[1] (maze column)", fontsize=8)
-    ax.set_ylabel("goal x[0] (maze row)", fontsize=8)
+    ax.set_xlabel(xlabel, fontsize=8)
+    ax.set_ylabel(ylabel, fontsize=8)
     ax.tick_params(labelsize=7)
-    cbar = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03)
+    cbar = fig.colorbar(mappable, ax=ax, fraction=0.046, pad=0.03)
     cbar.ax.tick_params(labelsize=7)
     if cbar_label:
         cbar.set_label(cbar_label, fontsize=8)
@@ -202,13 +207,7 @@ def _ant_panel(fig, ax, maps: AntGoalMaps, values: np.ndarray, cmap: str, title:
     ax.set_xlim(left, right)
     ax.set_ylim(bottom, top)
     ax.set_aspect("equal")
-    ax.set_title(title, fontsize=9.5)
-    ax.set_xlabel("goal x (m)", fontsize=8)
-    ax.set_ylabel("goal y (m)", fontsize=8)
-    ax.tick_params(labelsize=7)
-    cbar = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03)
-    cbar.ax.tick_params(labelsize=7)
-    cbar.set_label(cbar_label, fontsize=8)
+    _label_panel(fig, ax, im, title, "goal x (m)", "goal y (m)", cbar_label)
 
 
 def plot_ant_maps(maps: AntGoalMaps, path: Path, title: str = "") -> Path:
@@ -269,14 +268,8 @@ def plot_fetch_maps(maps: FetchGoalMaps, path: Path, title: str = "") -> Path:
         recent = maps.recent_goals[:, :2] if ax is axes[1] else None
         _draw_goal_markers(ax, recent, (maps.start[0], maps.start[1]), "achieved goal at s0")
         ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title(panel, fontsize=9.5)
-        ax.set_xlabel("goal x (m, table plane)", fontsize=8)
-        ax.set_ylabel("goal y (m)", fontsize=8)
-        ax.tick_params(labelsize=7)
         ax.grid(alpha=0.25)
-        cbar = fig.colorbar(sc, ax=ax, fraction=0.046, pad=0.03)
-        cbar.ax.tick_params(labelsize=7)
-        cbar.set_label(label, fontsize=8)
+        _label_panel(fig, ax, sc, panel, "goal x (m, table plane)", "goal y (m)", label)
     axes[1].legend(**LEGEND)
     return _save(fig, path, title)
 
