@@ -42,3 +42,23 @@ def compose():
 def tiny():
     """Overrides that shrink any run to seconds."""
     return list(TINY)
+
+
+@pytest.fixture
+def fetch_reach_default_run(tmp_path):
+    """The default ``vds-train`` run (FetchReach, 5 epochs of 10 cycles, Baselines schedule) with extra
+    overrides: returns the final policy's success on 100 evaluation goals and the per-epoch history."""
+    from vds_torchrl.trainers import Trainer
+
+    def run(overrides: list[str]) -> tuple[float, list[dict]]:
+        cfg = compose_config(["logger=none", "trainer.n_test_rollouts=1", "trainer.progress_bar=false", *overrides])
+        trainer = Trainer(cfg, tmp_path, callbacks=[])
+        assert (trainer.n_epochs, trainer.n_cycles) == (5, 10)  # the task's default budget
+        history = trainer.train()
+        trainer.cfg.trainer.n_test_rollouts = 50  # the final policy on 100 goals (training never reads eval)
+        success, _ = trainer.evaluate()
+        trainer.close()
+        assert history[-1]["env_steps"] == 5 * 10 * 2 * 50
+        return success, history
+
+    return run

@@ -279,7 +279,7 @@ def test_checkpoint_config_keeps_the_algorithms_own_fields(tmp_path, algo):
 
 
 @pytest.mark.parametrize("algo", ["td3_her", "sac_her"])
-def test_fetch_reach_learns_with_every_backbone(compose, tmp_path, algo):
+def test_fetch_reach_learns_with_every_backbone(fetch_reach_default_run, algo):
     """The default FetchReach run (5 epochs of 10 cycles, Baselines schedule) with TD3+HER and with
     SAC+HER ends with a policy that meets >= 0.9 of 100 evaluation goals, as DDPG+HER's does.
 
@@ -288,11 +288,5 @@ def test_fetch_reach_learns_with_every_backbone(compose, tmp_path, algo):
     0.60 0.95 1.00 ... / 0.80 1.00 0.90 1.00 ...; 0.01 gives 0.20 0.90 0.80 0.95 0.90 / 0.40 1.00 ... /
     0.85 0.95 1.00 ...; torchrl's 1.0 stayed at 0.05 for 3 epochs and reached 0.95 only at epoch 9.
     """
-    cfg = compose([f"algo={algo}", "logger=none", "trainer.n_test_rollouts=1", "trainer.progress_bar=false", "seed=0"])
-    trainer = Trainer(cfg, tmp_path, callbacks=[])
-    assert (trainer.n_epochs, trainer.n_cycles) == (5, 10)  # the task's default budget
-    history = trainer.train()
-    trainer.cfg.trainer.n_test_rollouts = 50  # the final policy on 100 goals (training never reads eval)
-    success, _ = trainer.evaluate()
-    trainer.close()
+    success, history = fetch_reach_default_run([f"algo={algo}", "seed=0"])
     assert success >= 0.9, (algo, success, [h["eval/success_rate"] for h in history])

@@ -80,7 +80,7 @@ def test_success_at_start_is_what_a_still_policy_scores(compose, tiny, tmp_path)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
-def test_fetch_reach_learns(compose, tmp_path, seed):
+def test_fetch_reach_learns(fetch_reach_default_run, seed):
     """Every seed: the default ``vds-train`` run (FetchReach, 5 epochs of 10 cycles, Baselines schedule)
     ends with a policy that meets >= 0.9 of 100 evaluation goals.
 
@@ -89,14 +89,7 @@ def test_fetch_reach_learns(compose, tmp_path, seed):
     not enough for every seed (0.79-0.92), three are (0.91-1.00); the learner is robust at the default
     budget, so that is what is checked, for every seed rather than a chosen one.
     """
-    cfg = compose(["logger=none", "trainer.n_test_rollouts=1", "trainer.progress_bar=false", f"seed={seed}"])
-    trainer = Trainer(cfg, tmp_path, callbacks=[])
-    assert (trainer.n_epochs, trainer.n_cycles) == (5, 10)  # the task's default budget
-    history = trainer.train()
-    trainer.cfg.trainer.n_test_rollouts = 50  # the final policy on 100 goals (training never reads eval)
-    success, _ = trainer.evaluate()
-    trainer.close()
-    assert history[-1]["env_steps"] == 5 * 10 * 2 * 50
+    success, history = fetch_reach_default_run([f"seed={seed}"])
     assert success >= 0.9, (success, [h["eval/success_rate"] for h in history])
 
 
