@@ -24,7 +24,7 @@ hydra:
       OPENBLAS_NUM_THREADS: '1'
     name: cli
     chdir: false
-    override_dirname: curriculum=uniform,vds_light,alp_gmm,covar_gmm,riac,goal_gan,mega,omega,env=maze_a,maze_b,experiment=paper_baselines,resume=auto,seed=1,trainer.n_epochs=50,trainer.progress_bar=false,viz.every=16
+    override_dirname: curriculum=uniform,vds_light,alp_gmm,covar_gmm,riac,goal_gan,mega,omega,env=maze_a,maze_b,experiment=paper_baselines,resume=auto,seed=0,1,2,trainer.n_epochs=50,trainer.progress_bar=false,viz.every=16
     id: ???
     num: ???
     config_name: config
@@ -141,18 +141,18 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
+    - hydra.sweep.dir=docs/results/curricula/runs
     - hydra/launcher=parallel
     - hydra.launcher.n_jobs=2
-    - hydra.sweep.dir=docs/results/curricula/runs
     - hydra.mode=MULTIRUN
     task:
     - experiment=paper_baselines
     - env=maze_a,maze_b
     - curriculum=uniform,vds_light,alp_gmm,covar_gmm,riac,goal_gan,mega,omega
-    - seed=1
+    - seed=0,1,2
     - trainer.n_epochs=50
-    - trainer.progress_bar=false
     - resume=auto
+    - trainer.progress_bar=false
     - viz.every=16
   runtime:
     version: 1.3.8
@@ -170,8 +170,8 @@ hydra:
       provider: schema
     output_dir: ???
     choices:
-      experiment: paper_baselines
       debug: null
+      experiment: paper_baselines
       viz: default
       trainer: default
       logger: csv
@@ -284,6 +284,6 @@ trainer:
 viz:
   every: 16
   grid: 41
-seed: 1
+seed: 0
 device: auto
 resume: auto

@@ -20,9 +20,14 @@ algo:
   replay_memory_budget_gb: 8.0
   batch_size: 256
   n_batches: 40
+  layer_norm: false
+  target_update_every: 0
+  warmup_steps: 0
+  random_steps: 0
   her:
     enabled: true
     replay_k: 4.0
+    actual_k: 0.0
   normalizer:
     eps: 0.01
     clip: 5.0

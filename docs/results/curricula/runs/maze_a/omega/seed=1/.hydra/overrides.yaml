@@ -3,6 +3,6 @@
 - seed=1
 - experiment=paper_baselines
 - trainer.n_epochs=50
-- trainer.progress_bar=False
 - resume=auto
+- trainer.progress_bar=False
 - viz.every=16

@@ -25,8 +25,8 @@ hydra:
     name: cli
     chdir: false
     override_dirname: curriculum=omega,env=maze_a,experiment=paper_baselines,resume=auto,seed=2,trainer.n_epochs=50,trainer.progress_bar=False,viz.every=16
-    id: cli_7
-    num: 7
+    id: cli_23
+    num: 23
     config_name: config
     env_copy: []
     config:

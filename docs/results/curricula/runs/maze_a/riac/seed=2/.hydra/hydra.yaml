@@ -25,8 +25,8 @@ hydra:
     name: cli
     chdir: false
     override_dirname: curriculum=riac,env=maze_a,experiment=paper_baselines,resume=auto,seed=2,trainer.n_epochs=50,trainer.progress_bar=False,viz.every=16
-    id: cli_4
-    num: 4
+    id: cli_14
+    num: 14
     config_name: config
     env_copy: []
     config:

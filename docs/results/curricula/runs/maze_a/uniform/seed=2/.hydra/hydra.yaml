@@ -25,8 +25,8 @@ hydra:
     name: cli
     chdir: false
     override_dirname: curriculum=uniform,env=maze_a,experiment=paper_baselines,resume=auto,seed=2,trainer.n_epochs=50,trainer.progress_bar=False,viz.every=16
-    id: cli_0
-    num: 0
+    id: cli_2
+    num: 2
     config_name: config
     env_copy: []
     config:

@@ -25,8 +25,8 @@ hydra:
     name: cli
     chdir: false
     override_dirname: curriculum=vds_light,env=maze_a,experiment=paper_baselines,resume=auto,seed=2,trainer.n_epochs=50,trainer.progress_bar=False,viz.every=16
-    id: cli_1
-    num: 1
+    id: cli_5
+    num: 5
     config_name: config
     env_copy: []
     config:

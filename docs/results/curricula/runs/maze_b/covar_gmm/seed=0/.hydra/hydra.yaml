@@ -25,8 +25,8 @@ hydra:
     name: cli
     chdir: false
     override_dirname: curriculum=covar_gmm,env=maze_b,experiment=paper_baselines,resume=auto,seed=0,trainer.n_epochs=50,trainer.progress_bar=False,viz.every=16
-    id: cli_11
-    num: 11
+    id: cli_33
+    num: 33
     config_name: config
     env_copy: []
     config:
@@ -141,9 +141,9 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
+    - hydra.sweep.dir=docs/results/curricula/runs
     - hydra/launcher=parallel
     - hydra.launcher.n_jobs=2
-    - hydra.sweep.dir=docs/results/curricula/runs
     - hydra.mode=MULTIRUN
     task:
     - env=maze_b
@@ -151,8 +151,8 @@ hydra:
     - seed=0
     - experiment=paper_baselines
     - trainer.n_epochs=50
-    - trainer.progress_bar=False
     - resume=auto
+    - trainer.progress_bar=False
     - viz.every=16
   runtime:
     version: 1.3.8
@@ -170,8 +170,8 @@ hydra:
       provider: schema
     output_dir: /work/main/docs/results/curricula/runs/maze_b/covar_gmm/seed=0
     choices:
-      experiment: paper_baselines
       debug: null
+      experiment: paper_baselines
       viz: default
       trainer: default
       logger: csv

@@ -3,6 +3,6 @@
 - seed=0
 - experiment=paper_baselines
 - trainer.n_epochs=50
-- trainer.progress_bar=False
 - resume=auto
+- trainer.progress_bar=False
 - viz.every=16

@@ -25,8 +25,8 @@ hydra:
     name: cli
     chdir: false
     override_dirname: curriculum=uniform,env=maze_b,experiment=paper_baselines,resume=auto,seed=2,trainer.n_epochs=50,trainer.progress_bar=False,viz.every=16
-    id: cli_8
-    num: 8
+    id: cli_26
+    num: 26
     config_name: config
     env_copy: []
     config:

@@ -25,8 +25,8 @@ hydra:
     name: cli
     chdir: false
     override_dirname: curriculum=vds_light,env=maze_b,experiment=paper_baselines,resume=auto,seed=2,trainer.n_epochs=50,trainer.progress_bar=False,viz.every=16
-    id: cli_9
-    num: 9
+    id: cli_29
+    num: 29
     config_name: config
     env_copy: []
     config:
