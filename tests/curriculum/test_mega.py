@@ -220,3 +220,14 @@ def test_smoke_run_through_the_trainer(method: str, compose, tmp_path) -> None:
     goals = torch.rand(5, 2) * 2 - 1
     torch.testing.assert_close(fresh.goal_density(goals), curriculum.goal_density(goals))
     assert fresh.cutoff == curriculum.cutoff and fresh.rng.random() == curriculum.rng.random()
+
+
+@pytest.mark.parametrize("cls", [MEGACurriculum, OMEGACurriculum])
+def test_refuses_to_build_without_the_runs_replay_in_one_line(cls) -> None:
+    """MEGA/OMEGA built outside vds-train without the episode replay get one line naming the fix,
+    not an AttributeError at the first reset."""
+    from vds_torchrl.errors import ConfigError
+
+    with pytest.raises(ConfigError) as info:
+        mega(FakeAgent(), None, cls=cls)
+    assert "\n" not in str(info.value) and "replay=" in str(info.value)

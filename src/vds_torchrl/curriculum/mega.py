@@ -27,6 +27,7 @@ from torchrl.envs import EnvBase, TransformedEnv
 from vds_torchrl.curriculum.base import Curriculum
 from vds_torchrl.curriculum.density import GaussianKDE
 from vds_torchrl.curriculum.teacher import GoalResetTransform, rng_state, teacher_rng
+from vds_torchrl.errors import ConfigError
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 
 __all__ = ["MEGACurriculum", "OMEGACurriculum", "cutoff_floor", "make_mega_curriculum", "make_omega_curriculum"]
@@ -82,6 +83,11 @@ class MEGACurriculum(Curriculum):
         device: str | torch.device = "cpu",
         history: int = 50,
     ) -> None:
+        if replay is None or agent is None:  # built outside vds-train without the run's parts
+            raise ConfigError(
+                f"curriculum={self.name} draws its goals from the run's episode replay buffer and scores them with "
+                "the agent's critic: pass agent= and replay= (the run's EpisodeReplayBuffer) to its builder"
+            )
         self.agent, self.replay, self.rng, self.keys, self.device = agent, replay, rng, keys, torch.device(device)
         self.episode_length, self.n_candidates = int(episode_length), int(n_candidates)
         self.refit_every, self.kde_samples = int(kde_refit_every), int(kde_samples)
