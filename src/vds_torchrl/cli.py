@@ -8,6 +8,8 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.errors import CompactHydraException
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from vds_torchrl.config import config_dir, register_configs
@@ -17,9 +19,20 @@ log = logging.getLogger("vds_torchrl")
 register_configs()
 
 
+class RunFailed(CompactHydraException):
+    """One run of a multirun failed (its one-line reason is already printed). A ``SystemExit`` would
+    end the whole sweep; an exception lets Hydra run the sweep's other jobs, then exit 1 in two lines."""
+
+
+def in_multirun() -> bool:
+    return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+
+
 def fail(message: str, status: int = 2) -> None:
-    """One line on stderr, no traceback, a non-zero exit status."""
+    """One line on stderr, no traceback, a non-zero exit status (in a sweep: the other runs go on)."""
     print(f"vds-train: error: {message}", file=sys.stderr, flush=True)
+    if in_multirun():
+        raise RunFailed(f"vds-train: error: {message}")
     sys.exit(status)
 
 
@@ -68,6 +81,8 @@ def train(cfg: DictConfig) -> float:
         history = trainer.train()
     except (Interrupted, NonFiniteError) as err:
         print(f"vds-train: {err}", file=sys.stderr, flush=True)
+        if in_multirun() and isinstance(err, NonFiniteError):  # a diverged run; SIGTERM still stops the sweep
+            raise RunFailed(f"vds-train: {err}") from None
         sys.exit(3)
     finally:
         trainer.close()

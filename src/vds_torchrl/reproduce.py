@@ -119,11 +119,15 @@ def train_command(sweep: tuple[str, ...], runs: Path, jobs: int, extra: list[str
 
     A key of ``extra`` replaces the sweep's own value of it (Hydra refuses a key given twice).
     """
-    replaced = {o.split("=", 1)[0] for o in extra}
-    kept = [o for o in sweep if o.split("=", 1)[0] not in replaced]
+
+    def key(override: str) -> str:  # ++trainer.n_epochs=60 replaces trainer.n_epochs=50
+        return override.split("=", 1)[0].lstrip("+~")
+
+    replaced = {key(o) for o in extra}
+    kept = [o for o in sweep if key(o) not in replaced]
     cmd = [sys.executable, "-m", "vds_torchrl.cli", "-m", *kept]
     defaults = ["resume=auto", "trainer.progress_bar=false", f"viz.every={figures_every}", f"hydra.sweep.dir={runs}"]
-    cmd += [o for o in defaults if o.split("=", 1)[0] not in replaced]
+    cmd += [o for o in defaults if key(o) not in replaced]
     if jobs > 1 and "hydra/launcher" not in replaced:
         cmd += ["hydra/launcher=parallel", f"hydra.launcher.n_jobs={jobs}"]
     return cmd + list(extra)
@@ -229,6 +233,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from vds_torchrl.viz.plot_results import main as plot_main
 
+    for sweep in failed:  # said before plotting, so that a failed plot does not hide them
+        print(f"vds-reproduce: sweep failed (see its runs' cli.log): {sweep}", file=sys.stderr, flush=True)
     status = plot_main([str(runs), "--out", str(plots), "--stats-reps", str(args.stats_reps), *spec.plot_args])
     if status != 0:
         return status

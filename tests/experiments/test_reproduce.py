@@ -82,6 +82,8 @@ def test_override_replaces_the_sweeps_own_value(tmp_path):
     cmd = reproduce.train_command(("env=maze_a", "trainer.n_epochs=50"), tmp_path, 2, ["trainer.n_epochs=1"], 16)
     assert "trainer.n_epochs=1" in cmd and "trainer.n_epochs=50" not in cmd
     assert "resume=auto" in cmd and "hydra.launcher.n_jobs=2" in cmd and f"hydra.sweep.dir={tmp_path}" in cmd
+    forced = reproduce.train_command(("trainer.n_epochs=50",), tmp_path, 1, ["++trainer.n_epochs=60"], 0)
+    assert "++trainer.n_epochs=60" in forced and "trainer.n_epochs=50" not in forced  # Hydra would get both
 
 
 def test_broken_markers_leave_the_readme_alone(tmp_path):

@@ -122,3 +122,22 @@ def test_joblib_jobs_can_run_worker_process_envs(tmp_path):
     out = run(cmd, offline_env(tmp_path / "env"), timeout=400, cwd=tmp_path)
     assert out.returncode == 0, (out.stdout[-3000:], out.stderr[-3000:])
     assert len(list(root.rglob("metrics.jsonl"))) == 2
+
+
+@pytest.mark.parametrize("launcher", ["basic", "parallel"])
+def test_a_failing_run_does_not_stop_the_rest_of_its_sweep(tmp_path, launcher):
+    """One bad job of a multirun fails in one line; the jobs after it still run; the sweep exits 1.
+
+    (A ``sys.exit`` inside a job is a ``SystemExit``, which Hydra does not catch: it ended the sweep.)
+    """
+    root = tmp_path / "sweep"
+    cmd = [*vds_train(), "-m", "env=maze_a", "algo.her.replay_k=-1,4", *FAST, "logger=none", "trainer.n_cycles=1"]
+    cmd += [f"hydra/launcher={launcher}", f"hydra.sweep.dir={root}", "hydra.sweep.subdir=${hydra.job.num}"]
+    if launcher == "parallel":
+        cmd.append("hydra.launcher.n_jobs=2")
+    out = run(cmd, offline_env(tmp_path / "env"), timeout=400, cwd=tmp_path)
+    assert out.returncode == 1, (out.stdout[-3000:], out.stderr[-3000:])
+    assert "Traceback" not in out.stderr, out.stderr[-3000:]
+    assert "algo.her.replay_k=-1: set" in out.stderr or "algo.her.replay_k" in out.stderr
+    assert not (root / "0" / "metrics.jsonl").exists()
+    assert (root / "1" / "metrics.jsonl").is_file()  # the job after the failed one ran

@@ -5,6 +5,9 @@ replay buffer are scored by a Gaussian KDE of the buffer's achieved goals; among
 values at least ``cutoff`` (``Q(s0, pi(s0, g), g)`` at the episode's initial state), the least
 dense one becomes the training goal: the agent is sent to the frontier of what it has reached,
 but only where it believes it can get. The cutoff follows the recent success on those goals.
+Deviation from mrl: that success is this project's (and the paper's) last-step success; mrl counts
+a goal reached at any step. Where an agent can pass through a goal and leave it (Fetch pushing,
+the Ant) ours is lower, so the cutoff rises more often and the chosen goals are a little easier.
 
 OMEGA (:class:`OMEGACurriculum`): MEGA, but with probability ``alpha = 1 / max(b + KL(p_dg ||
 p_ag), 1)`` the env's own goal is kept, so training moves to the desired goals once the achieved
