@@ -127,16 +127,3 @@ def test_rng_state_round_trip_replays_goals_starts_and_candidates(umaze):
     for key in ("desired_goal", "achieved_goal", "observation"):
         assert torch.equal(first[0][key], again[0][key])
     assert torch.equal(first[1], again[1])
-
-
-def test_same_seed_same_episode():
-    a = make_env("AntMaze_Open-v5", num_envs=2, seed=3, max_episode_steps=T)
-    b = make_env("AntMaze_Open-v5", num_envs=2, seed=3, max_episode_steps=T)
-    torch.manual_seed(0)
-    ra = a.rollout(5, break_when_any_done=False)
-    torch.manual_seed(0)
-    rb = b.rollout(5, break_when_any_done=False)
-    assert torch.equal(ra["next", "observation"], rb["next", "observation"])
-    assert not torch.equal(ra["desired_goal"][0, 0], ra["desired_goal"][1, 0])  # copies differ
-    a.close()
-    b.close()

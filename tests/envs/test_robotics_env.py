@@ -58,14 +58,17 @@ def test_goal_override_reaches_simulator(push_env):
     assert out["reward"][0].item() == 0.0 and out["is_success"][0].item()
 
 
-def test_same_seed_same_episode():
-    a, b = make_env("FetchReach-v4", num_envs=2, seed=5), make_env("FetchReach-v4", num_envs=2, seed=5)
+@pytest.mark.parametrize(("env_id", "kwargs"), [("FetchReach-v4", {}), ("AntMaze_Open-v5", {"max_episode_steps": 20})])
+def test_same_seed_same_episode(env_id, kwargs):
+    a, b = (make_env(env_id, num_envs=2, seed=5, **kwargs) for _ in range(2))
     torch.manual_seed(0)
     ra = a.rollout(5, break_when_any_done=False)
     torch.manual_seed(0)
     rb = b.rollout(5, break_when_any_done=False)
     assert torch.equal(ra["next", "observation"], rb["next", "observation"])
     assert not torch.equal(ra["desired_goal"][0, 0], ra["desired_goal"][1, 0])  # copies differ
+    a.close()
+    b.close()
 
 
 def test_rng_state_round_trip_replays_goals_and_candidates(push_env):
