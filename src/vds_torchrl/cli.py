@@ -28,12 +28,18 @@ def in_multirun() -> bool:
     return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
 
 
+def end_run(line: str, status: int, stop_sweep: bool = False) -> None:
+    """Print ``line`` on stderr and end this run with ``status``, no traceback. In a sweep the other
+    runs go on (:class:`RunFailed`) unless ``stop_sweep`` (SIGTERM / Ctrl-C stop them all)."""
+    print(line, file=sys.stderr, flush=True)
+    if in_multirun() and not stop_sweep:
+        raise RunFailed(line) from None  # the reason is the line; no chained traceback
+    sys.exit(status)
+
+
 def fail(message: str, status: int = 2) -> None:
     """One line on stderr, no traceback, a non-zero exit status (in a sweep: the other runs go on)."""
-    print(f"vds-train: error: {message}", file=sys.stderr, flush=True)
-    if in_multirun():
-        raise RunFailed(f"vds-train: error: {message}")
-    sys.exit(status)
+    end_run(f"vds-train: error: {message}", status)
 
 
 @hydra.main(version_base="1.3", config_path=config_dir(), config_name="config")
@@ -80,10 +86,7 @@ def train(cfg: DictConfig) -> float:
     try:
         history = trainer.train()
     except (Interrupted, NonFiniteError) as err:
-        print(f"vds-train: {err}", file=sys.stderr, flush=True)
-        if in_multirun() and isinstance(err, NonFiniteError):  # a diverged run; SIGTERM still stops the sweep
-            raise RunFailed(f"vds-train: {err}") from None
-        sys.exit(3)
+        end_run(f"vds-train: {err}", 3, stop_sweep=isinstance(err, Interrupted))
     finally:
         trainer.close()
     if not history:
