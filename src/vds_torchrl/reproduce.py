@@ -103,6 +103,31 @@ STAGES.register(
         notes=("VDS is `vds_light`: the paper preset's epoch is ~10x HER's here (benchmarks/vds_overhead.py).",),
     ),
 )
+# FetchPush with 8 envs: 25 cycles x 8 envs x 50 steps = 10k env steps per epoch, 25 epochs = 250k
+PUSH_250K_8_ENVS = ("env=fetch_push", "env.num_envs=8", "trainer.n_cycles=25", "trainer.n_epochs=25")
+BY_ALGO = "hydra.sweep.subdir='${env.name}/${hydra:runtime.choices.algo}_${hydra:runtime.choices.curriculum}/seed=${seed}'"  # quoted: its value holds '='
+STAGES.register(
+    "backbones",
+    Stage(
+        "Backbones and presets: FetchPush to 250k with the fast and mrl presets, SAC+HER on MazeA (issue 15)",
+        (
+            ("algo=ddpg_her_fast", *PUSH_250K_8_ENVS, "trainer.precision=bf16", "seed=0,1", BY_ALGO),
+            ("algo=ddpg_her_mrl", *PUSH_250K_8_ENVS, "trainer.precision=bf16", "seed=0", BY_ALGO),
+            (
+                "algo=sac_her",
+                "env=maze_a",
+                "curriculum=vds_light,uniform",
+                "seed=0,1,2",
+                "trainer.n_epochs=30",
+                BY_ALGO,
+            ),
+        ),
+        notes=(
+            "FetchPush presets in bf16 (the fastest mode with learning parity for HER, docs/results/speed); "
+            "run folders are `runs/<env>/<algo>_<curriculum>/seed=<n>`.",
+        ),
+    ),
+)
 STAGES.register(
     "ant",
     Stage(

@@ -115,3 +115,24 @@ def test_a_failing_sweep_does_not_stop_the_others_and_is_listed(tmp_path, monkey
 def test_override_replaces_the_launcher_too(tmp_path):
     cmd = reproduce.train_command(("env=maze_a",), tmp_path, 2, ["hydra/launcher=slurm"], 0)
     assert cmd.count("hydra/launcher=slurm") == 1 and "hydra/launcher=parallel" not in cmd
+
+
+@pytest.mark.parametrize("stage", reproduce.STAGES.names())
+def test_every_stage_sweep_parses_composes_and_validates(stage):
+    """A typo in a stage (bad override syntax, unknown choice, out-of-range value) is caught here, not
+    after hours of the stage's other sweeps: each sweep parses as Hydra overrides, and its first job
+    (the first value of every comma list) composes and passes the start-of-run validation."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from vds_torchrl.config import compose_config
+    from vds_torchrl.validation import validate_config
+
+    parser = OverridesParser.create()
+    for sweep in reproduce.STAGES[stage].sweeps:
+        overrides = parser.parse_overrides(list(sweep))
+        first_job = [
+            f"{o.get_key_element()}={next(o.sweep_string_iterator()) if o.is_sweep_override() else o.get_value_element_as_str()}"
+            for o in overrides
+            if not o.key_or_group.startswith("hydra.")
+        ]
+        validate_config(compose_config(first_job))

@@ -24,7 +24,7 @@ hydra:
       OPENBLAS_NUM_THREADS: '1'
     name: cli
     chdir: false
-    override_dirname: curriculum=vds_light,uniform,goal_gan,env=ant_umaze,experiment=paper_ant,resume=auto,seed=0,1,trainer.progress_bar=false,viz.every=10
+    override_dirname: curriculum=vds_light,uniform,goal_gan,env=ant_umaze,experiment=paper_ant,resume=auto,seed=0,1,trainer.n_epochs=100,trainer.progress_bar=false,viz.every=10
     id: ???
     num: ???
     config_name: config
@@ -153,6 +153,7 @@ hydra:
     - resume=auto
     - trainer.progress_bar=false
     - viz.every=10
+    - trainer.n_epochs=100
   runtime:
     version: 1.3.8
     version_base: '1.3'
@@ -272,7 +273,7 @@ logger:
   tags:
   - paper_ant
 trainer:
-  n_epochs: ${env.n_epochs}
+  n_epochs: 100
   n_cycles: ${env.n_cycles}
   n_test_rollouts: 10
   progress_bar: false

@@ -83,7 +83,7 @@ logger:
   tags:
   - paper_ant
 trainer:
-  n_epochs: ${env.n_epochs}
+  n_epochs: 100
   n_cycles: ${env.n_cycles}
   n_test_rollouts: 10
   progress_bar: false

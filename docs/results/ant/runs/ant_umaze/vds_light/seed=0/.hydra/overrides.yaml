@@ -5,3 +5,4 @@
 - resume=auto
 - trainer.progress_bar=False
 - viz.every=10
+- trainer.n_epochs=100

@@ -24,7 +24,7 @@ hydra:
       OPENBLAS_NUM_THREADS: '1'
     name: cli
     chdir: false
-    override_dirname: curriculum=vds_light,env=ant_umaze,experiment=paper_ant,resume=auto,seed=1,trainer.progress_bar=False,viz.every=10
+    override_dirname: curriculum=vds_light,env=ant_umaze,experiment=paper_ant,resume=auto,seed=1,trainer.n_epochs=100,trainer.progress_bar=False,viz.every=10
     id: cli_1
     num: 1
     config_name: config
@@ -153,6 +153,7 @@ hydra:
     - resume=auto
     - trainer.progress_bar=False
     - viz.every=10
+    - trainer.n_epochs=100
   runtime:
     version: 1.3.8
     version_base: '1.3'

@@ -1,0 +1,10 @@
+# The strong preset for a 2-core CPU (issue 15): mrl's FetchPush settings (ddpg_her_mrl) at a quarter
+# of the update cost, for `trainer.precision=bf16`. Run it with 8 envs:
+# `vds-train algo=ddpg_her_fast env=fetch_push env.num_envs=8 trainer.precision=bf16`.
+# How it was chosen and what it reaches: docs/results/backbones/README.md.
+defaults:
+  - ddpg_her_mrl  # mrl's settings: LayerNorm nets, futureactual HER, warm-up, random steps, polyak
+  - _self_
+
+hidden: 256  # 3 x 256 instead of mrl's 3 x 512 (about 1/4 of the FLOPs per sample)
+batch_size: 1000  # instead of mrl's 2000
