@@ -1,7 +1,8 @@
 """Env steps per second of our robotics envs against torchrl's own wrappers (FetchPush, 2 envs).
 
-Five ways to step ``num_envs`` FetchPush simulators with random actions, each timed over
-whole ``env.rollout(T)`` calls (the reset included, as in training):
+Five ways to step ``num_envs`` FetchPush simulators with uniform random actions (drawn alike in every
+variant, see :func:`uniform_policy`), each timed over whole ``env.rollout(T)`` calls (the reset
+included, as in training):
 
 - ``raw``: a plain Python loop over the gymnasium envs (the floor no wrapper can beat);
 - ``ours``: :class:`RoboticsGoalEnv`, in-process (the default training env);
@@ -55,12 +56,28 @@ def _gym_env():
     return GymEnv(ENV_ID)
 
 
+def uniform_policy(env):
+    """Uniform random actions drawn as cheaply as the raw loop's ``rng.uniform``.
+
+    ``env.rollout`` without a policy draws through torchrl's generic ``action_spec.rand()`` (~60 us a
+    step here), which is no part of stepping an env; training acts with the actor instead.
+    """
+    low, high = env.action_spec.space.low, env.action_spec.space.high
+    key = env.action_key
+
+    def act(td):
+        return td.set(key, torch.rand(low.shape) * (high - low) + low)
+
+    return act
+
+
 def time_rollouts(env, episodes: int, t: int = T) -> float:
     """Env steps per second over ``episodes`` rollouts of ``t`` steps (after one warm-up rollout)."""
-    env.rollout(t, break_when_any_done=False)
+    policy = uniform_policy(env)
+    env.rollout(t, policy, break_when_any_done=False)
     t0 = time.perf_counter()
     for _ in range(episodes):
-        td = env.rollout(t, break_when_any_done=False)
+        td = env.rollout(t, policy, break_when_any_done=False)
     dt = time.perf_counter() - t0
     return episodes * td.numel() / dt
 
@@ -95,8 +112,11 @@ def time_collector_vs_rollout(num_envs: int, episodes: int, rounds: int = 5) -> 
     return steps / spent["collector"], steps / spent["rollout"]
 
 
-def time_raw(num_envs: int, episodes: int, env_id: str = ENV_ID, t: int = T, **make_kwargs) -> float:
-    """A plain loop over unwrapped gymnasium envs (random actions); Ant mazes reset in their start cell."""
+def raw_loop(num_envs: int, env_id: str = ENV_ID, t: int = T, **make_kwargs):
+    """A plain loop over unwrapped gymnasium envs (random actions); Ant mazes reset in their start cell.
+
+    Returns ``run(episodes) -> seconds`` over the same envs, so that it can alternate with another variant.
+    """
     _register_robotics()
     envs = [gym.make(env_id, **make_kwargs).unwrapped for _ in range(num_envs)]
     options = {"reset_cell": np.asarray(START_CELLS[env_id])} if env_id in START_CELLS else None
@@ -104,27 +124,48 @@ def time_raw(num_envs: int, episodes: int, env_id: str = ENV_ID, t: int = T, **m
     act_dim = envs[0].action_space.shape[0]
     for i, e in enumerate(envs):
         e.reset(seed=i)
-    t0 = time.perf_counter()
-    for _ in range(episodes):
-        for e in envs:
-            e.reset(options=options)
-        for _ in range(t):
+
+    def run(episodes: int) -> float:
+        t0 = time.perf_counter()
+        for _ in range(episodes):
             for e in envs:
-                e.step(rng.uniform(-1, 1, act_dim))
-    return episodes * t * num_envs / (time.perf_counter() - t0)
+                e.reset(options=options)
+            for _ in range(t):
+                for e in envs:
+                    e.step(rng.uniform(-1, 1, act_dim))
+        return time.perf_counter() - t0
+
+    return run
 
 
-def time_ant_mazes(num_envs: int, episodes: int) -> dict[str, float]:
-    """Raw gymnasium loop against :class:`AntMazeGoalEnv` on both Ant mazes, T of the registry."""
+def time_raw(num_envs: int, episodes: int, env_id: str = ENV_ID, t: int = T, **make_kwargs) -> float:
+    """Env steps per second of :func:`raw_loop` over ``episodes`` episodes."""
+    return episodes * t * num_envs / raw_loop(num_envs, env_id, t, **make_kwargs)(episodes)
+
+
+def time_ant_mazes(num_envs: int, rounds: int) -> dict[str, float]:
+    """Raw gymnasium loop against :class:`AntMazeGoalEnv` on both Ant mazes, T of the registry.
+
+    One episode of each per round, alternating, so that load from other processes hits both alike.
+    """
     out = {}
     for name in ("ant_umaze", "ant_open"):
         spec = ENVS[name]
-        kwargs = {"continuing_task": True, "reset_target": False}
-        out[f"{name}_raw_steps_per_s"] = time_raw(num_envs, episodes, spec.id, spec.max_episode_steps, **kwargs)
-        ours = AntMazeGoalEnv(spec.id, num_envs=num_envs, max_episode_steps=spec.max_episode_steps)
+        t = spec.max_episode_steps
+        raw = raw_loop(num_envs, spec.id, t, continuing_task=True, reset_target=False)
+        ours = AntMazeGoalEnv(spec.id, num_envs=num_envs, max_episode_steps=t)
         ours.set_seed(0)
-        out[f"{name}_ours_steps_per_s"] = time_rollouts(ours, episodes, spec.max_episode_steps)
+        policy = uniform_policy(ours)
+        raw(1), ours.rollout(t, policy, break_when_any_done=False)  # warm-up
+        spent = {"raw": 0.0, "ours": 0.0}
+        for _ in range(rounds):
+            spent["raw"] += raw(1)
+            t0 = time.perf_counter()
+            ours.rollout(t, policy, break_when_any_done=False)
+            spent["ours"] += time.perf_counter() - t0
         ours.close()
+        for variant, seconds in spent.items():
+            out[f"{name}_{variant}_steps_per_s"] = rounds * t * num_envs / seconds
         out[f"{name}_ratio_vs_raw"] = out[f"{name}_ours_steps_per_s"] / out[f"{name}_raw_steps_per_s"]
     return out
 
@@ -160,7 +201,7 @@ def main() -> None:
     result["torchrl_parallel_steps_per_s"] = time_rollouts(parallel, episodes)
     parallel.close()
 
-    result.update(time_ant_mazes(n, 1 if args.quick else 3))
+    result.update(time_ant_mazes(n, 2 if args.quick else 6))
     result["collector_steps_per_s"], result["rollout_steps_per_s"] = time_collector_vs_rollout(n, 2 * episodes)
     result["collector_overhead"] = result["rollout_steps_per_s"] / result["collector_steps_per_s"] - 1.0
     result["ratio_vs_torchrl_serial"] = result["ours_steps_per_s"] / result["torchrl_serial_steps_per_s"]

@@ -117,3 +117,19 @@ def test_in_process_copies_and_workers_share_the_seed_chain():
     assert torch.equal(a.reset()["desired_goal"], b.reset()["desired_goal"])
     a.close()
     b.close()
+
+
+@pytest.mark.parametrize("env_id", ["FetchPush-v4", "AntMaze_UMaze-v5"])
+def test_step_output_needs_none_of_torchrl_generic_completion(env_id):
+    """The env skips torchrl's ``_step_proc_data`` (reward reshape, missing done keys) for speed: that
+    is only sound if the generic completion would leave ``_step``'s output exactly as it is."""
+    from torchrl.envs import EnvBase
+
+    env = make_env(env_id, num_envs=2, seed=0)
+    td = env.reset().set("action", env.action_spec.rand())
+    out = env._step(td)
+    completed = EnvBase._step_proc_data(env, out.clone())
+    assert set(completed.keys(True, True)) == set(out.keys(True, True))
+    for key in out.keys(True, True):
+        assert completed[key].shape == out[key].shape and torch.equal(completed[key], out[key]), key
+    env.close()

@@ -232,3 +232,33 @@ def test_table_warns_when_methods_end_at_different_steps():
     ]
     (note,) = pr.unequal_budget_notes(rows)
     assert "MazeA" in note and "HER 40,000" in note and "MazeB" not in note
+
+
+def test_lines_vary_per_task_and_name_algo_presets(tmp_path):
+    """A budget that differs only between tasks keeps one line per method (so the aggregate pairs them);
+    two algo presets on one task are two lines, named by the preset (not merged as one 'HER')."""
+    root = tmp_path / "sweep"
+    for env, epochs in (("maze_a", 2), ("maze_b", 3)):
+        for seed in (0, 1):
+            make_run(
+                root, env, "uniform", seed, [0.1, 0.2], steps=[1000, 2000], overrides=[f"trainer.n_epochs={epochs}"]
+            )
+    for algo, value in (("ddpg_her_fast", 0.8), ("ddpg_her", 0.1)):
+        for seed in (0, 1):
+            make_run(
+                root,
+                "fetch_push",
+                "uniform",
+                seed,
+                [0.0, value],
+                steps=[5000, 10000],
+                env_id="FetchPush-v4",
+                overrides=[f"algo={algo}"],
+                subdir=f"fetch_push/{algo}/seed={seed}",
+            )
+    assert pr.main([str(root), "--out", str(tmp_path / "out"), "--stats-reps", "50"]) == 0
+    with (tmp_path / "out" / "summary.csv").open() as f:
+        rows = {(r["env"], r["method"]): r for r in csv.DictReader(f)}
+    assert {m for e, m in rows if e == "maze_a"} == {"HER"} and {m for e, m in rows if e == "maze_b"} == {"HER"}
+    assert {m for e, m in rows if e == "fetch_push"} == {"HER", "HER algo=ddpg_her_fast"}
+    assert float(rows[("fetch_push", "HER algo=ddpg_her_fast")]["final_success"]) == pytest.approx(0.8)

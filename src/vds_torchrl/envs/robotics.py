@@ -193,7 +193,7 @@ class RoboticsGoalEnv(EnvBase):
             o, r, _, _, info = sim.step(actions[i])
             obs.append(o)
             rewards[i], success[i] = self._step_reward_success(r, info)
-        self._elapsed += 1
+        np.add(self._elapsed, 1, out=self._elapsed)  # in place: `+=` would go through nn.Module.__setattr__
         truncated = torch.from_numpy(self._elapsed >= self.max_episode_steps).view(*self.batch_size, 1)
         truncated = truncated.to(self.device)
         out = self._obs_td(obs, success)
@@ -202,6 +202,13 @@ class RoboticsGoalEnv(EnvBase):
         out[k.terminated] = torch.zeros_like(truncated)
         out[k.done] = truncated.clone()
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    def _step_proc_data(self, next_tensordict_out: TensorDictBase) -> TensorDictBase:
+        # torchrl's version reshapes the reward and fills missing done keys; _step already writes every
+        # done key and the reward in their specs' shapes (tested), and skipping it is ~6% of an Ant step
+        if self.run_type_checks:
+            return super()._step_proc_data(next_tensordict_out)
+        return next_tensordict_out
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         k = self.keys

@@ -75,6 +75,9 @@ IGNORED_OVERRIDES = {
 # viz.*: figures restore every RNG stream they touch, so they cannot change a curve
 IGNORED_PREFIXES = ("hydra.", "hydra/", "logger.", "env.", "viz.")
 
+# algo presets whose name the method already says (HER / DDPG), never added to a line label
+NAMED_BY_METHOD = {None, "ddpg", "ddpg_her"}
+
 AGGREGATE = "aggregate"  # task (and env) of the summary rows over all tasks (rliable statistics)
 
 
@@ -234,8 +237,11 @@ def _ignored(key: str) -> bool:
 
 
 def assign_lines(runs: list[Run], line_keys: list[str] | None = None) -> None:
-    """Set ``run.line``: the method name plus the swept overrides that differ between runs.
+    """Set ``run.line``: the method name plus the swept overrides that differ between runs of its task.
 
+    Per task, so that a key varied only between tasks (a budget per maze) does not split a method's
+    line across panels; an ``algo=`` preset other than DDPG's (which the method name already says)
+    joins the label when the task's runs differ in it (``HER algo=ddpg_her_fast``).
     With ``line_keys`` (config keys, e.g. ``curriculum.disagreement``) the line is
     ``key=value`` of those keys instead, read from each run's ``.hydra/config.yaml``.
     """
@@ -247,11 +253,19 @@ def assign_lines(runs: list[Run], line_keys: list[str] | None = None) -> None:
             cfg = OmegaConf.load(cfg_path) if cfg_path.is_file() else OmegaConf.create({})
             run.line = " ".join(f"{k.rsplit('.', 1)[-1]}={_select(cfg, k)}" for k in line_keys)
         return
-    keys = sorted({k for r in runs for k in r.overrides if not _ignored(k)})
-    varying = [k for k in keys if len({r.overrides.get(k) for r in runs}) > 1]
+    by_task: dict[str, list[Run]] = {}
     for run in runs:
-        extra = [f"{k.rsplit('.', 1)[-1]}={run.overrides[k]}" for k in varying if k in run.overrides]
-        run.line = " ".join([method_name(run.curriculum, run.her), *extra])
+        by_task.setdefault(run.env, []).append(run)
+    for task_runs in by_task.values():
+        keys = sorted({k for r in task_runs for k in r.overrides if not _ignored(k)})
+        varying = [k for k in keys if len({r.overrides.get(k) for r in task_runs}) > 1]
+        algos = {r.overrides.get("algo") for r in task_runs}
+        for run in task_runs:
+            extra = [f"{k.rsplit('.', 1)[-1]}={run.overrides[k]}" for k in varying if k in run.overrides]
+            algo = run.overrides.get("algo")
+            if len(algos) > 1 and algo not in NAMED_BY_METHOD:
+                extra.insert(0, f"algo={algo}")
+            run.line = " ".join([method_name(run.curriculum, run.her), *extra])
 
 
 def env_title(run: Run) -> str:
