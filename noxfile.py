@@ -22,7 +22,8 @@ def tests(session: nox.Session) -> None:
 def slow(session: nox.Session) -> None:
     """Long learning checks (FetchPush HER to 250k steps, VDS curves, mazes)."""
     session.install(*INSTALL)
-    session.run("pytest", "-m", "slow", "-s", *session.posargs, env={"RL_WARNINGS": "0"})
+    # -n 0: one check at a time, as each one's stage already runs two runs side by side
+    session.run("pytest", "-m", "slow", "-n", "0", "-s", *session.posargs, env={"RL_WARNINGS": "0"})
 
 
 @nox.session

@@ -95,12 +95,12 @@ def exploration_swapped_defaults() -> None:
 
 
 def exploration_swapped_at_agent() -> None:
-    """``DDPGAgent.from_config`` passes cfg's random_eps as noise_eps and noise_eps as random_eps."""
+    """``DDPGAgent.from_parts`` passes cfg's random_eps as noise_eps and noise_eps as random_eps."""
     from vds_torchrl.algorithms.ddpg import DDPGAgent
 
     replace_in_method(
         DDPGAgent,
-        "from_config",
+        "from_parts",
         [
             (
                 "EpsilonGaussianExploration(max_u, algo.exploration.noise_eps, algo.exploration.random_eps, keys)",
@@ -193,7 +193,7 @@ def main() -> int:
         for name in names:
             files = MUTANTS[name][1]
             result = Path(tmp) / f"{len(os.listdir(tmp))}.json"
-            pytest_args = [*files, "-q"]
+            pytest_args = [*files, "-q", "-n", "0"]  # in this process: xdist workers would not see the patch
             cmd = [sys.executable, __file__, "--run", name, str(result), *pytest_args]
             proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=not args.v, text=True)
             if not result.exists():

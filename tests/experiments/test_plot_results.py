@@ -236,7 +236,8 @@ def test_table_warns_when_methods_end_at_different_steps():
 
 def test_lines_vary_per_task_and_name_algo_presets(tmp_path):
     """A budget that differs only between tasks keeps one line per method (so the aggregate pairs them);
-    two algo presets on one task are two lines, named by the preset (not merged as one 'HER')."""
+    two algo presets on one task are two lines, named by the preset (not merged as one 'HER'), and a
+    non-DDPG preset is named even where every run of the task uses it."""
     root = tmp_path / "sweep"
     for env, epochs in (("maze_a", 2), ("maze_b", 3)):
         for seed in (0, 1):
@@ -262,3 +263,6 @@ def test_lines_vary_per_task_and_name_algo_presets(tmp_path):
     assert {m for e, m in rows if e == "maze_a"} == {"HER"} and {m for e, m in rows if e == "maze_b"} == {"HER"}
     assert {m for e, m in rows if e == "fetch_push"} == {"HER", "HER algo=ddpg_her_fast"}
     assert float(rows[("fetch_push", "HER algo=ddpg_her_fast")]["final_success"]) == pytest.approx(0.8)
+    make_run(root, "maze_c", "uniform", 0, [0.1, 0.2], steps=[1000, 2000], overrides=["algo=sac_her"])
+    assert pr.main([str(root), "--out", str(tmp_path / "out2"), "--stats-reps", "50"]) == 0
+    assert "HER algo=sac_her" in (tmp_path / "out2" / "summary.csv").read_text()

@@ -39,7 +39,7 @@ def _epochs(runs):
 def test_unknown_stage_and_bad_jobs_fail_in_one_line(capsys):
     assert reproduce.main(["nope"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "choose one of curricula, mazes, fetch, ant" in err
+    assert err.count("\n") == 0 and "choose one of curricula, mazes, fetch, backbones, ant" in err
     assert reproduce.main(["curricula", "--jobs", "0"]) == 2
     assert "--jobs must be >= 1" in capsys.readouterr().err
 

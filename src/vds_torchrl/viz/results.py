@@ -75,8 +75,7 @@ IGNORED_OVERRIDES = {
 # viz.*: figures restore every RNG stream they touch, so they cannot change a curve
 IGNORED_PREFIXES = ("hydra.", "hydra/", "logger.", "env.", "viz.")
 
-# algo presets whose name the method already says (HER / DDPG), never added to a line label
-NAMED_BY_METHOD = {None, "ddpg", "ddpg_her"}
+NAMED_BY_METHOD = {None, "ddpg", "ddpg_her"}  # algo presets the method name already says (HER / DDPG)
 
 AGGREGATE = "aggregate"  # task (and env) of the summary rows over all tasks (rliable statistics)
 
@@ -237,13 +236,10 @@ def _ignored(key: str) -> bool:
 
 
 def assign_lines(runs: list[Run], line_keys: list[str] | None = None) -> None:
-    """Set ``run.line``: the method name plus the swept overrides that differ between runs of its task.
-
-    Per task, so that a key varied only between tasks (a budget per maze) does not split a method's
-    line across panels; an ``algo=`` preset other than DDPG's (which the method name already says)
-    joins the label when the task's runs differ in it (``HER algo=ddpg_her_fast``).
-    With ``line_keys`` (config keys, e.g. ``curriculum.disagreement``) the line is
-    ``key=value`` of those keys instead, read from each run's ``.hydra/config.yaml``.
+    """Set ``run.line``: the method name, an ``algo=`` preset other than DDPG's (``HER algo=sac_her``)
+    and the swept overrides that differ between runs of its task (per task: a budget set per maze
+    must not split a method's line). With ``line_keys`` (config keys, e.g. ``curriculum.disagreement``)
+    the line is ``key=value`` of those keys instead, read from each run's ``.hydra/config.yaml``.
     """
     if line_keys:
         from omegaconf import OmegaConf
@@ -253,17 +249,14 @@ def assign_lines(runs: list[Run], line_keys: list[str] | None = None) -> None:
             cfg = OmegaConf.load(cfg_path) if cfg_path.is_file() else OmegaConf.create({})
             run.line = " ".join(f"{k.rsplit('.', 1)[-1]}={_select(cfg, k)}" for k in line_keys)
         return
-    by_task: dict[str, list[Run]] = {}
-    for run in runs:
-        by_task.setdefault(run.env, []).append(run)
-    for task_runs in by_task.values():
+    for task in dict.fromkeys(r.env for r in runs):
+        task_runs = [r for r in runs if r.env == task]
         keys = sorted({k for r in task_runs for k in r.overrides if not _ignored(k)})
         varying = [k for k in keys if len({r.overrides.get(k) for r in task_runs}) > 1]
-        algos = {r.overrides.get("algo") for r in task_runs}
         for run in task_runs:
             extra = [f"{k.rsplit('.', 1)[-1]}={run.overrides[k]}" for k in varying if k in run.overrides]
             algo = run.overrides.get("algo")
-            if len(algos) > 1 and algo not in NAMED_BY_METHOD:
+            if algo not in NAMED_BY_METHOD:
                 extra.insert(0, f"algo={algo}")
             run.line = " ".join([method_name(run.curriculum, run.her), *extra])
 
@@ -394,10 +387,9 @@ def summary_rows(curves: list[Curve], thresholds: tuple[float, ...] = (0.5, 0.9)
 
 def unequal_budget_notes(rows: list[dict]) -> list[str]:
     """A warning per task whose methods' "final" values sit at different env_steps (a run still going, or stopped)."""
-    by_task: dict[str, dict[str, int]] = {}
-    for r in rows:
-        if r["task"] != AGGREGATE and r.get("final_env_steps") is not None:
-            by_task.setdefault(r["task"], {})[r["method"]] = int(r["final_env_steps"])
+    by_task: dict[str, dict[str, int]] = defaultdict(dict)
+    for r in (r for r in rows if r["task"] != AGGREGATE and r.get("final_env_steps") is not None):
+        by_task[r["task"]][r["method"]] = int(r["final_env_steps"])
     notes = []
     for task, steps in by_task.items():
         if len(set(steps.values())) > 1:
