@@ -235,15 +235,15 @@ def test_table_warns_when_methods_end_at_different_steps():
 
 
 def test_lines_vary_per_task_and_name_algo_presets(tmp_path):
-    """A budget that differs only between tasks keeps one line per method (so the aggregate pairs them);
+    """A budget that differs only between tasks, or a resume, keeps one line per method (so the aggregate pairs them);
     two algo presets on one task are two lines, named by the preset (not merged as one 'HER'), and a
     non-DDPG preset is named even where every run of the task uses it."""
     root = tmp_path / "sweep"
     for env, epochs in (("maze_a", 2), ("maze_b", 3)):
         for seed in (0, 1):
-            make_run(
-                root, env, "uniform", seed, [0.1, 0.2], steps=[1000, 2000], overrides=[f"trainer.n_epochs={epochs}"]
-            )
+            resumed = ["resume=auto"] * seed  # a resumed run is on the same line as a fresh one
+            overrides = [f"trainer.n_epochs={epochs}", *resumed]
+            make_run(root, env, "uniform", seed, [0.1, 0.2], steps=[1000, 2000], overrides=overrides)
     for algo, value in (("ddpg_her_fast", 0.8), ("ddpg_her", 0.1)):
         for seed in (0, 1):
             make_run(

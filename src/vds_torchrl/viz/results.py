@@ -58,19 +58,8 @@ METHOD_ORDER = (
 )
 # overrides that never define a line: the panel, the seed, the method's own parts and bookkeeping
 IGNORED_OVERRIDES = {
-    "seed",
-    "env",
-    "experiment",
-    "debug",
-    "logger",
-    "curriculum",
-    "algo",
-    "algo.her.enabled",
-    "curriculum.name",
-    "device",
-    "trainer.progress_bar",
-    "trainer.num_threads",
-    "trainer.checkpoint_every",
+    *("seed", "env", "experiment", "debug", "logger", "curriculum", "algo", "algo.her.enabled", "curriculum.name"),
+    *("device", "resume", "trainer.progress_bar", "trainer.num_threads", "trainer.checkpoint_every"),
 }
 # viz.*: figures restore every RNG stream they touch, so they cannot change a curve
 IGNORED_PREFIXES = ("hydra.", "hydra/", "logger.", "env.", "viz.")
