@@ -1,7 +1,8 @@
 # The strong preset for a 2-core CPU (issue 15): mrl's FetchPush settings (ddpg_her_mrl) at a quarter
 # of the update cost, for `trainer.precision=bf16`. Run it with 8 envs:
 # `vds-train algo=ddpg_her_fast env=fetch_push env.num_envs=8 trainer.precision=bf16`.
-# How it was chosen and what it reaches: docs/results/backbones/README.md.
+# Everything else is mrl's (GELU, orthogonal init, future-only warm-up). How it was chosen and
+# what it reaches: docs/results/backbones/README.md.
 defaults:
   - ddpg_her_mrl  # mrl's settings: LayerNorm nets, futureactual HER, warm-up, random steps, polyak
   - _self_

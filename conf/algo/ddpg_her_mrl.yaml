@@ -10,14 +10,13 @@
 # - epochs: mrl evaluates every 5,000 env steps; ours are env.n_cycles cycles (fetch_push: 50 x 400
 #   = 20,000 transitions; set trainer.n_cycles to change it)
 # - HER: mrl draws the future/actual/original split by a multinomial per batch, ours by a uniform
-#   draw per transition (same law); mrl uses only future goals while its buffer holds under 25,000
-#   transitions (future_warm_up), we use the 2:2:1 split from the start; actual goals are the
-#   desired goal of a uniform stored episode (mrl: of a uniform stored transition, the same law for
+#   draw per transition (same law); mrl uses only future goals for its first 25,000 env steps
+#   (future_warm_up; ours counts stored transitions: the same until the buffer wraps); actual goals
+#   are the desired goal of a uniform stored episode (mrl: of a uniform stored transition, the same law for
 #   equal-length episodes; both may pick the transition's own episode); future offsets are uniform
 #   over t+1..T (mrl rounds u * steps_left, which halves the weight of the two ends)
 # - normaliser: ours (Baselines') is updated from HER samples of each cycle's new episodes, goals
 #   and observations separately, std floor 0.01; mrl's from every observed [obs, goal] state, epsilon 1e-8
-# - init: ours Xavier-uniform weights (Baselines); mrl orthogonal, final actor layer scaled by 0.1
 # - the critic sees u / max_u (Fetch: max_u = 1, no difference)
 # - warm-up and random actions are counted in whole cycles (mrl: in whole episodes, as its buffer
 #   grows when episodes end; with 8 envs of T = 50 the two agree: 12 cycles without updates, 25 random)
@@ -29,7 +28,9 @@ defaults:
 name: ddpg  # the DDPG agent (algorithm registry)
 hidden: 512  # mrl: actor and critic 3 x 512
 layers: 3  # hidden layers
-layer_norm: true  # LayerNorm after each hidden linear layer, before the ReLU (mrl's FCBody with nn.LayerNorm)
+layer_norm: true  # LayerNorm after each hidden linear layer, before the activation (mrl's FCBody with nn.LayerNorm)
+activation: gelu  # mrl's FCBody default: train_her.py builds its nets without an activ argument (not best_slide_config's relu)
+init: orthogonal  # mrl's layer_init: orthogonal weights, zero biases, actor and critic output layers x 0.1
 lr_actor: 1.0e-3  # mrl: Adam 1e-3
 lr_critic: 1.0e-3  # mrl: Adam 1e-3
 polyak: 0.95  # mrl's target_network_update_frac 0.05: target = 0.95 * target + 0.05 * online
@@ -46,6 +47,7 @@ her:  # mrl's futureactual_2_2: 2/5 future, 2/5 actual (other episodes' goals), 
   enabled: true  # relabelling on
   replay_k: 2  # future share 2 / (1 + 2 + 2) = 0.4
   actual_k: 2  # actual share 2 / (1 + 2 + 2) = 0.4
+  future_warm_up: 25000  # mrl's future_warm_up: only future goals until 25,000 transitions are stored
 exploration:  # mrl's behaviour policy
   random_eps: 0.2  # mrl's eexplore: 20% uniformly random actions
   noise_eps: 0.1  # mrl's action_noise: Gaussian std 0.1 of max_u

@@ -47,6 +47,20 @@ class Precision(Choice):
     auto = "auto"  # bf16 on CUDA and on CPUs with AMX or AVX512-BF16, else fp32
 
 
+class Activation(Choice):
+    """Hidden-layer nonlinearity of the actor and critic (``algo.activation``)."""
+
+    relu = "relu"  # Baselines
+    gelu = "gelu"  # mrl's FCBody default (what its FetchPush benchmark nets use)
+
+
+class NetInit(Choice):
+    """Weight initialisation of the actor and critic (``algo.init``)."""
+
+    xavier = "xavier"  # Glorot-uniform weights, zero biases (Baselines' TF layers)
+    orthogonal = "orthogonal"  # orthogonal weights, zero biases, output layer x 0.1 (mrl's layer_init)
+
+
 class Disagreement(Choice):
     """f: ensemble std -> sampling weight of a candidate goal (keys of curriculum.vds.DISAGREEMENT_FUNCTIONS)."""
 
@@ -74,6 +88,7 @@ class HERConfig:
     enabled: bool = True  # false: plain DDPG (no relabelling)
     replay_k: float = 4.0  # future relabelling: share replay_k / (1 + replay_k + actual_k) of a batch (0.8 for 4)
     actual_k: float = 0.0  # other episodes' desired goals (mrl "actual"): share actual_k / (1 + replay_k + actual_k)
+    future_warm_up: int = 0  # every replayed goal a future one while the buffer holds <= this many transitions (mrl)
 
 
 @dataclass
@@ -104,7 +119,9 @@ class AlgoConfig:
     replay_memory_budget_gb: float = 8.0  # above this the buffer is memory-mapped in the run folder
     batch_size: int = 256  # minibatch size of a DDPG update
     n_batches: int = 40  # DDPG updates per cycle
-    layer_norm: bool = False  # LayerNorm after each hidden linear layer, before its ReLU (actor and critic; ddpg only)
+    layer_norm: bool = False  # LayerNorm after each hidden linear, before its activation (actor, critic; ddpg only)
+    activation: Activation = Activation.relu  # hidden nonlinearity: relu (Baselines) | gelu (mrl); ddpg only
+    init: NetInit = NetInit.xavier  # xavier (Baselines) | orthogonal (mrl: output layer x 0.1); ddpg only
     target_update_every: int = 0  # 0: one target update per cycle; N > 0: one after every N agent updates (ddpg only)
     warmup_steps: int = 0  # no agent updates (nor target updates) until this many env steps were collected
     random_steps: int = 0  # uniformly random actions in the cycles that start before this many env steps

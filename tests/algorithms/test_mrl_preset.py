@@ -59,6 +59,23 @@ def test_layer_norm_sits_after_each_hidden_linear_before_its_relu(make):
     assert all(m.normalized_shape == (16,) for m in normed if isinstance(m, nn.LayerNorm))
 
 
+@pytest.mark.parametrize("make", [make_actor, make_critic])
+def test_gelu_and_orthogonal_init_are_mrls_layer_init(make):
+    """mrl's FCBody default GELU; ``layer_init``: orthogonal weights, zero biases, the output layer x 0.1."""
+    net = make(5, 3, 2, 1.0, hidden=16, layers=3, layer_norm=True, activation="gelu", init="orthogonal").module.mlp
+    assert any(isinstance(m, nn.GELU) for m in net) and not any(isinstance(m, nn.ReLU) for m in net)
+    linears = [m for m in net if isinstance(m, nn.Linear)]
+    for i, layer in enumerate(linears):
+        w = layer.weight.detach()
+        gram = w @ w.T if w.shape[0] <= w.shape[1] else w.T @ w  # orthonormal rows or columns
+        scale = 0.1 if i == len(linears) - 1 else 1.0
+        assert torch.allclose(gram, scale**2 * torch.eye(gram.shape[0]), atol=1e-5), i
+        assert (layer.bias == 0).all()
+    default = make(5, 3, 2, 1.0, hidden=16, layers=3).module.mlp  # Baselines: ReLU, Glorot (not orthogonal)
+    w = [m for m in default if isinstance(m, nn.Linear)][1].weight.detach()
+    assert any(isinstance(m, nn.ReLU) for m in default) and not torch.allclose(w @ w.T, torch.eye(16), atol=0.1)
+
+
 def test_the_preset_agent_has_layer_norm_nets_and_the_default_has_not(tmp_path):
     for overrides, want in ((["algo.hidden=16"], False), (["algo=ddpg_her_mrl", "algo.hidden=16"], True)):
         from vds_torchrl.algorithms.ddpg import DDPGAgent
@@ -132,6 +149,26 @@ def _episodes(n: int) -> TensorDict:
     )
 
 
+def test_future_warm_up_relabels_every_transition_with_a_future_goal_until_the_buffer_passes_it():
+    """mrl's ``future_warm_up``: 100% future goals for the first transitions, then futureactual_2_2."""
+    torch.manual_seed(0)
+    family = DistanceThresholdFamily(3, 0.05)
+    rb = EpisodeReplayBuffer(100 * T, T, family, relabel_probability=0.4, actual_probability=0.4, future_warm_up=20 * T)
+    rb.extend(_episodes(10))
+    for n_stored in (10, 20):  # 20 * T transitions: still the warm-up (mrl: env_steps > future_warm_up ends it)
+        batch, info = rb.sample(4000, return_info=True)
+        assert batch[RELABELLED_KEY].all() and not batch[ACTUAL_KEY].any(), n_stored
+        assert torch.equal(batch["desired_goal"][:, 1].long(), info["index"][1][:, 2])  # ag at t'
+        if n_stored == 10:
+            rb.extend(_episodes(10))
+    rb.extend(_episodes(1))  # 21 * T: the configured shares again
+    batch = rb.sample(20_000)
+    actual, relabelled = batch[ACTUAL_KEY], batch[RELABELLED_KEY]
+    for mask, share in ((relabelled & ~actual, 0.4), (actual, 0.4), (~relabelled, 0.2)):
+        assert abs(mask.double().mean().item() - share) < 0.02
+    assert compose_config(["algo=ddpg_her_mrl"]).algo.her.future_warm_up == 25_000
+
+
 def test_actual_relabelling_uses_stored_episodes_goals_in_mrls_shares():
     torch.manual_seed(0)
     family, n_episodes, n = DistanceThresholdFamily(3, 0.05), 40, 20_000
@@ -173,7 +210,7 @@ def test_without_actual_k_the_index_and_batch_keys_are_unchanged():
 
 @pytest.mark.filterwarnings("ignore:Got conflicting batch_sizes")
 def test_actual_relabelling_in_a_run_rewards_match_the_family(tmp_path):
-    trainer = _trainer(tmp_path, "algo.warmup_steps=0")
+    trainer = _trainer(tmp_path, "algo.warmup_steps=0", "algo.her.future_warm_up=0")  # the 2:2:1 split from the start
     for _ in range(3):
         trainer.run_cycle()
     torch.manual_seed(1)
@@ -244,6 +281,7 @@ def test_the_preset_composes_validates_and_is_mrls():
     validate_config(cfg)
     a = cfg.algo
     assert (a.name, a.hidden, a.layers, a.layer_norm) == ("ddpg", 512, 3, True)
+    assert (a.activation, a.init) == ("gelu", "orthogonal")
     assert (a.batch_size, a.buffer_size, a.gamma, a.polyak, a.target_update_every) == (2000, 2_500_000, 0.98, 0.95, 10)
     assert (a.action_l2, a.exploration.random_eps, a.exploration.noise_eps) == (0.01, 0.2, 0.1)
     assert (a.warmup_steps, a.random_steps, a.lr_actor, a.lr_critic) == (5000, 10000, 1e-3, 1e-3)
@@ -253,6 +291,7 @@ def test_the_preset_composes_validates_and_is_mrls():
     # the Baselines defaults are unchanged
     d = compose_config([]).algo
     assert (d.layer_norm, d.target_update_every, d.warmup_steps, d.random_steps, d.her.actual_k) == (False, 0, 0, 0, 0)
+    assert (d.activation, d.init) == ("relu", "xavier")
     assert relabel_probability(d.her) == 0.8 and actual_probability(d.her) == 0.0
 
 
@@ -264,6 +303,8 @@ def test_the_preset_composes_validates_and_is_mrls():
         (["algo.random_steps=-5"], "algo.random_steps"),
         (["algo.target_update_every=-1"], "algo.target_update_every"),
         (["algo=td3_her", "algo.layer_norm=true"], "algo.layer_norm"),
+        (["algo=sac_her", "algo.activation=gelu"], "algo.activation"),
+        (["algo=td3_her", "algo.init=orthogonal"], "algo.init"),
         (["algo=sac_her", "algo.target_update_every=10"], "algo.target_update_every"),
     ],
 )

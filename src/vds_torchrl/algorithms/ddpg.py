@@ -50,9 +50,9 @@ class DDPGAgent(GoalAgent):
     def from_parts(cls, algo, dims, normalizer, gamma, device, keys, autocast, compile):
         """DDPG's actor, critic, exploration and loss from ``cfg.algo`` (:meth:`GoalAgent.from_config`)."""
         obs, goal, act, max_u = dims.observation, dims.goal, dims.action, dims.max_action
-        ln = algo.layer_norm
-        actor = make_actor(obs, goal, act, max_u, algo.hidden, algo.layers, keys, layer_norm=ln).to(device)
-        critic = make_critic(obs, goal, act, max_u, algo.hidden, algo.layers, keys, layer_norm=ln).to(device)
+        style = {"layer_norm": algo.layer_norm, "activation": algo.activation, "init": algo.init}
+        actor = make_actor(obs, goal, act, max_u, algo.hidden, algo.layers, keys, **style).to(device)
+        critic = make_critic(obs, goal, act, max_u, algo.hidden, algo.layers, keys, **style).to(device)
         exploration = EpsilonGaussianExploration(max_u, algo.exploration.noise_eps, algo.exploration.random_eps, keys)
         loss = HERDDPGLoss(
             actor,

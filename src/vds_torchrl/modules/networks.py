@@ -20,25 +20,48 @@ def xavier_init_(module: nn.Module) -> nn.Module:
     return module
 
 
-def baselines_mlp(in_dim: int, out_dim: int, hidden: int, layers: int, layer_norm: bool = False) -> MLP:
-    """``layers`` hidden ReLU layers of ``hidden`` units, Glorot-initialised (:func:`xavier_init_`).
+def orthogonal_init_(module: nn.Module, output_scale: float = 0.1) -> nn.Module:
+    """Orthogonal weights and zero biases, the last Linear scaled by ``output_scale`` (mrl's ``layer_init``)."""
+    linears = [layer for layer in module.modules() if isinstance(layer, nn.Linear)]
+    for layer in linears:
+        nn.init.orthogonal_(layer.weight)
+        nn.init.zeros_(layer.bias)
+    with torch.no_grad():
+        linears[-1].weight.mul_(output_scale)
+    return module
 
-    ``layer_norm``: LayerNorm after each hidden Linear, before its ReLU (mrl's ``FCBody``).
+
+ACTIVATIONS = {"relu": nn.ReLU, "gelu": nn.GELU}  # algo.activation
+INITS = {"xavier": xavier_init_, "orthogonal": orthogonal_init_}  # algo.init
+
+
+def baselines_mlp(
+    in_dim: int,
+    out_dim: int,
+    hidden: int,
+    layers: int,
+    layer_norm: bool = False,
+    activation: str = "relu",
+    init: str = "xavier",
+) -> MLP:
+    """``layers`` hidden layers of ``hidden`` units; Baselines' by default (ReLU, Glorot-initialised).
+
+    ``layer_norm``: LayerNorm after each hidden Linear, before its activation (mrl's ``FCBody``);
+    ``activation``/``init``: a key of :data:`ACTIVATIONS` / :data:`INITS` (mrl: gelu / orthogonal).
     """
     norm = {"norm_class": nn.LayerNorm, "norm_kwargs": {"normalized_shape": hidden}} if layer_norm else {}
-    return xavier_init_(
-        MLP(in_features=in_dim, out_features=out_dim, num_cells=[hidden] * layers, activation_class=nn.ReLU, **norm)
+    act = ACTIVATIONS[str(activation)]
+    return INITS[str(init)](
+        MLP(in_features=in_dim, out_features=out_dim, num_cells=[hidden] * layers, activation_class=act, **norm)
     )
 
 
 class DeterministicActorNet(nn.Module):
     """``max_u * tanh(MLP(x))``."""
 
-    def __init__(
-        self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float, layer_norm: bool = False
-    ) -> None:
+    def __init__(self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float, **style) -> None:
         super().__init__()
-        self.mlp = baselines_mlp(in_dim, action_dim, hidden, layers, layer_norm)
+        self.mlp = baselines_mlp(in_dim, action_dim, hidden, layers, **style)
         self.max_action = max_action
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -49,11 +72,9 @@ class DeterministicActorNet(nn.Module):
 class QNet(nn.Module):
     """``MLP([x, u / max_u])`` -> one Q value."""
 
-    def __init__(
-        self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float, layer_norm: bool = False
-    ) -> None:
+    def __init__(self, in_dim: int, action_dim: int, hidden: int, layers: int, max_action: float, **style) -> None:
         super().__init__()
-        self.mlp = baselines_mlp(in_dim + action_dim, 1, hidden, layers, layer_norm)
+        self.mlp = baselines_mlp(in_dim + action_dim, 1, hidden, layers, **style)
         self.max_action = max_action
 
     def forward(self, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -80,10 +101,10 @@ def make_actor(
     hidden: int = 256,
     layers: int = 3,
     keys: GoalKeys = DEFAULT_KEYS,
-    layer_norm: bool = False,
+    **style,
 ) -> TensorDictModule:
-    """Deterministic policy on the normalised input."""
-    net = DeterministicActorNet(obs_dim + goal_dim, action_dim, hidden, layers, max_action, layer_norm)
+    """Deterministic policy on the normalised input (``style``: :func:`baselines_mlp`'s keywords)."""
+    net = DeterministicActorNet(obs_dim + goal_dim, action_dim, hidden, layers, max_action, **style)
     return TensorDictModule(net, in_keys=[keys.normalized_input], out_keys=[keys.action])
 
 
@@ -95,10 +116,10 @@ def make_critic(
     hidden: int = 256,
     layers: int = 3,
     keys: GoalKeys = DEFAULT_KEYS,
-    layer_norm: bool = False,
+    **style,
 ) -> TensorDictModule:
-    """Q(s, a, g) on the normalised input and the scaled action."""
-    net = QNet(obs_dim + goal_dim, action_dim, hidden, layers, max_action, layer_norm)
+    """Q(s, a, g) on the normalised input and the scaled action (``style``: :func:`baselines_mlp`'s keywords)."""
+    net = QNet(obs_dim + goal_dim, action_dim, hidden, layers, max_action, **style)
     return TensorDictModule(net, in_keys=[keys.normalized_input, keys.action], out_keys=[keys.state_action_value])
 
 

@@ -113,7 +113,15 @@ class HindsightRelabel(Transform):
         self.family, self.relabel_probability, self.keys, self.generator = family, relabel_probability, keys, generator
         self.actual_probability = actual_probability
 
+    #: every transition gets a future goal (mrl's ``future_warm_up``; set by :class:`EpisodeReplayBuffer`)
+    future_only = False
+
     def forward(self, frames: TensorDictBase) -> TensorDictBase:
+        if self.future_only:
+            out = self.relabel(frames, 1.0)
+            if self.actual_probability > 0:  # the same keys as after the warm-up
+                out.set(ACTUAL_KEY, torch.zeros_like(out.get(RELABELLED_KEY)))
+            return out
         return self.relabel(frames, self.relabel_probability, self.actual_probability)
 
     def relabel(
@@ -232,7 +240,8 @@ class EpisodeReplayBuffer(ReplayBuffer):
 
     ``capacity`` counts transitions (as Baselines' ``buffer_size``); it holds
     ``capacity // episode_length`` episodes. ``extend`` takes ``[n_episodes, T + 1]``
-    frames (see :func:`rollout_to_episodes`) and returns the rows written.
+    frames (see :func:`rollout_to_episodes`) and returns the rows written. While it holds at
+    most ``future_warm_up`` transitions, every sample is relabelled with a future goal (mrl).
     """
 
     def __init__(
@@ -246,8 +255,10 @@ class EpisodeReplayBuffer(ReplayBuffer):
         device: str | torch.device = "cpu",
         storage=None,
         actual_probability: float = 0.0,
+        future_warm_up: int = 0,
     ) -> None:
         n_episodes = max(1, capacity // episode_length)
+        self.future_warm_up = int(future_warm_up)
         self.episode_length = episode_length
         self.keys = keys
         self._rows_device = device
@@ -266,6 +277,12 @@ class EpisodeReplayBuffer(ReplayBuffer):
     @property
     def relabel(self) -> HindsightRelabel:
         return self._transform[0]
+
+    def extend(self, data, *args, **kwargs):
+        rows = super().extend(data, *args, **kwargs)
+        # stored transitions = env steps collected (until the ring wraps, long after any warm-up)
+        self.relabel.future_only = self.n_transitions <= self.future_warm_up
+        return rows
 
     @property
     def n_transitions(self) -> int:

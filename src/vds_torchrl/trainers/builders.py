@@ -119,6 +119,7 @@ def make_replay(
         device=device,
         storage=storage,
         actual_probability=actual_probability(a.her),
+        future_warm_up=a.her.future_warm_up if a.her.enabled else 0,
     )
 
 
