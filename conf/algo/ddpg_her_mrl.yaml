@@ -17,6 +17,9 @@
 #   over t+1..T (mrl rounds u * steps_left, which halves the weight of the two ends)
 # - normaliser: ours (Baselines') is updated from HER samples of each cycle's new episodes, goals
 #   and observations separately, std floor 0.01; mrl's from every observed [obs, goal] state, epsilon 1e-8
+# - one backward of critic + actor loss, the actor's through the critic before its step; mrl steps
+#   the critic first and computes the actor loss on the updated critic
+# - evaluation: 10 episodes per env (80 with 8 envs) per epoch; mrl 24
 # - the critic sees u / max_u (Fetch: max_u = 1, no difference)
 # - warm-up and random actions are counted in whole cycles (mrl: in whole episodes, as its buffer
 #   grows when episodes end; with 8 envs of T = 50 the two agree: 12 cycles without updates, 25 random)

@@ -195,6 +195,8 @@ algo:
   batch_size: 1000
   n_batches: 200
   layer_norm: true
+  activation: gelu
+  init: orthogonal
   target_update_every: 10
   warmup_steps: 5000
   random_steps: 10000
@@ -202,6 +204,7 @@ algo:
     enabled: true
     replay_k: 2.0
     actual_k: 2.0
+    future_warm_up: 25000
   normalizer:
     eps: 0.01
     clip: 5.0
