@@ -51,6 +51,7 @@ def bench(session: nox.Session) -> None:
         "maze_throughput",
         "env_step",
         "checkpoint",
+        "presets",
     ):
         path = f"benchmarks/{script}.py"
         if os.path.exists(path):
