@@ -10,7 +10,8 @@ included, as in training):
 - ``workers``: :class:`WorkerGoalEnv` (``env.workers=true``: torchrl ``ParallelEnv`` workers);
 - ``torchrl_parallel``: torchrl ``ParallelEnv`` over ``GymEnv``;
 - Ant mazes (issue 16): ``raw`` against ``ours`` (:class:`AntMazeGoalEnv`) on ``AntMaze_UMaze-v5`` and
-  ``AntMaze_Open-v5``, episodes of the registry's T = 500 from the fixed start cell (target: ours >= 0.8 raw);
+  ``AntMaze_Open-v5``, episodes of the registry's T = 500 from the fixed start cell, best of alternating rounds
+  (target: ours >= 0.8 raw);
 - ``collector`` against ``rollout``: the trainer's :class:`EpisodeCollector` (torchrl ``Collector``,
   one batch = one episode per env) against ``env.rollout(T, policy)``, the collection path it
   replaced, on the same env and random policy, timed in alternating rounds.
@@ -146,7 +147,9 @@ def time_raw(num_envs: int, episodes: int, env_id: str = ENV_ID, t: int = T, **m
 def time_ant_mazes(num_envs: int, rounds: int) -> dict[str, float]:
     """Raw gymnasium loop against :class:`AntMazeGoalEnv` on both Ant mazes, T of the registry.
 
-    One episode of each per round, alternating, so that load from other processes hits both alike.
+    One episode of each per round, alternating; each variant's figure is its fastest round (timeit's
+    convention: on a shared machine the slower rounds measure the neighbours' load, not the code; the
+    mean over rounds moved the ratio by +-0.07 between runs of the same code).
     """
     out = {}
     for name in ("ant_umaze", "ant_open"):
@@ -157,15 +160,15 @@ def time_ant_mazes(num_envs: int, rounds: int) -> dict[str, float]:
         ours.set_seed(0)
         policy = uniform_policy(ours)
         raw(1), ours.rollout(t, policy, break_when_any_done=False)  # warm-up
-        spent = {"raw": 0.0, "ours": 0.0}
+        spent: dict[str, list[float]] = {"raw": [], "ours": []}
         for _ in range(rounds):
-            spent["raw"] += raw(1)
+            spent["raw"].append(raw(1))
             t0 = time.perf_counter()
             ours.rollout(t, policy, break_when_any_done=False)
-            spent["ours"] += time.perf_counter() - t0
+            spent["ours"].append(time.perf_counter() - t0)
         ours.close()
         for variant, seconds in spent.items():
-            out[f"{name}_{variant}_steps_per_s"] = rounds * t * num_envs / seconds
+            out[f"{name}_{variant}_steps_per_s"] = t * num_envs / min(seconds)
         out[f"{name}_ratio_vs_raw"] = out[f"{name}_ours_steps_per_s"] / out[f"{name}_raw_steps_per_s"]
     return out
 
@@ -201,7 +204,7 @@ def main() -> None:
     result["torchrl_parallel_steps_per_s"] = time_rollouts(parallel, episodes)
     parallel.close()
 
-    result.update(time_ant_mazes(n, 2 if args.quick else 6))
+    result.update(time_ant_mazes(n, 3 if args.quick else 10))
     result["collector_steps_per_s"], result["rollout_steps_per_s"] = time_collector_vs_rollout(n, 2 * episodes)
     result["collector_overhead"] = result["rollout_steps_per_s"] / result["collector_steps_per_s"] - 1.0
     result["ratio_vs_torchrl_serial"] = result["ours_steps_per_s"] / result["torchrl_serial_steps_per_s"]

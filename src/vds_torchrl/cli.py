@@ -59,7 +59,9 @@ def train(cfg: DictConfig) -> float:
         CheckpointError,
         checkpoint_config,
         load_checkpoint,
+        logged_epochs,
         resolve_checkpoint,
+        set_aside_metrics,
     )
     from vds_torchrl.viz.callbacks import run_callbacks
 
@@ -70,6 +72,21 @@ def train(cfg: DictConfig) -> float:
             checkpoint = run_dir / FILENAME if (run_dir / FILENAME).is_file() else None
             if checkpoint is not None:  # the folder's run must be this config's run, not another one's
                 check_same_run(checkpoint_config(load_checkpoint(checkpoint), checkpoint), cfg, checkpoint)
+            elif (logged := logged_epochs(run_dir)) >= cfg.trainer.n_epochs:
+                # a committed run: its metrics travel with the repository, its checkpoint does not
+                print(
+                    f"vds-train: nothing left to train: {run_dir} logged its {cfg.trainer.n_epochs} epochs "
+                    f"(no {FILENAME} there to extend it)",
+                    flush=True,
+                )
+                return float("nan")
+            elif logged:
+                moved = ", ".join(p.name for p in set_aside_metrics(run_dir))
+                print(
+                    f"vds-train: {run_dir} logged {logged} epochs but holds no {FILENAME} to resume from; "
+                    f"starting it again from epoch 0 (the old metrics are kept as {moved})",
+                    flush=True,
+                )
         elif cfg.resume:
             # continue the original run in its own folder with its own config
             checkpoint = resolve_checkpoint(cfg.resume)

@@ -120,6 +120,24 @@ def test_in_process_copies_and_workers_share_the_seed_chain():
 
 
 @pytest.mark.parametrize("env_id", ["FetchPush-v4", "AntMaze_UMaze-v5"])
+def test_a_goal_injected_again_after_a_reset_reaches_the_simulator(env_id):
+    """The env sets only goals that differ from the ones it last gave the simulators: a reset draws new
+    ones, so injecting the previous episode's goal again must still reach the simulator."""
+    env = make_env(env_id, num_envs=2, seed=0)
+    td = env.reset()
+    injected = td["achieved_goal"].clone()  # the goal under the gripper / the Ant: success if it arrives
+    for _ in range(2):
+        td["desired_goal"] = injected.clone()
+        td["action"] = torch.zeros_like(env.action_spec.rand())
+        out = env.step(td)["next"]
+        torch.testing.assert_close(env.simulator_goals(), injected, rtol=0, atol=1e-6)
+        assert torch.equal(out["is_success"].squeeze(-1), env.family.success(out["achieved_goal"], injected))
+        td = env.reset()
+        assert not torch.allclose(env.simulator_goals(), injected)  # the reset moved them
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ["FetchPush-v4", "AntMaze_UMaze-v5"])
 def test_step_output_needs_none_of_torchrl_generic_completion(env_id):
     """The env skips torchrl's ``_step_proc_data`` (reward reshape, missing done keys) for speed: that
     is only sound if the generic completion would leave ``_step``'s output exactly as it is."""

@@ -213,6 +213,24 @@ def test_resume_auto_in_existing_folder(compose, tmp_path):
     assert [m["epoch"] for m in read_metrics(tmp_path)] == [1, 2]
 
 
+def test_resume_auto_in_a_committed_run_folder_keeps_its_metrics(compose, tmp_path):
+    """A fresh checkout holds a sweep's metric files but not its checkpoints (git ignores them)."""
+    env = dict(os.environ, RL_WARNINGS="0")
+    args = ["debug=smoke", "env=maze_a", "logger=none", f"hydra.run.dir={tmp_path}", "resume=auto"]
+    subprocess.run(cli(*args, "trainer.n_epochs=2"), check=True, env=env, capture_output=True, timeout=300)
+    (tmp_path / "checkpoint.pt").unlink()
+    logged = (tmp_path / "metrics.jsonl").read_text()
+    # done: nothing is trained again and the folder's metrics stay as they are
+    done = subprocess.run(cli(*args, "trainer.n_epochs=2"), env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and "nothing left to train" in done.stdout, done.stderr[-2000:]
+    assert (tmp_path / "metrics.jsonl").read_text() == logged
+    # not done: it cannot be resumed, so it starts again, and the old metrics are set aside, not appended to
+    more = subprocess.run(cli(*args, "trainer.n_epochs=3"), env=env, capture_output=True, text=True, timeout=300)
+    assert more.returncode == 0 and "starting it again from epoch 0" in more.stdout, more.stderr[-2000:]
+    assert [m["epoch"] for m in read_metrics(tmp_path)] == [1, 2, 3]
+    assert (tmp_path / "metrics.stale.jsonl").read_text() == logged
+
+
 def test_two_resumes_leave_one_row_per_epoch(tmp_path):
     """Each session logs past its checkpoint, then dies; each resume cuts the files back to the checkpoint."""
     from omegaconf import OmegaConf

@@ -11,6 +11,8 @@ env's own reward, ``is_success`` and rendering use the curriculum's goal.
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import torch
@@ -116,6 +118,11 @@ class RoboticsGoalEnv(EnvBase):
             device=device,
         )
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
+        self._fast_td = torch.device(device).type == "cpu" and all(
+            isinstance(key, str) for key in dataclasses.astuple(keys)
+        )
+        # the goal each simulator holds (NaN: not known), so that a step sets only the goals that changed
+        self._sim_goals = np.full((num_envs, goal_dim), np.nan)
         # curricula draw candidate goals from their own stream (set_seed reseeds it); a per-instance
         # generator, so two unseeded envs never share one
         self._candidate_rng = np.random.default_rng()
@@ -169,39 +176,59 @@ class RoboticsGoalEnv(EnvBase):
         return self._sims
 
     def _obs_td(self, obs: list[dict], success: np.ndarray) -> dict:
-        k = self.keys
-        out = {}
-        for key, name in (
-            (k.observation, "observation"),
-            (k.achieved_goal, "achieved_goal"),
-            (k.desired_goal, "desired_goal"),
-        ):
-            value = np.stack([o[name] for o in obs]).astype(np.float32)
-            out[key] = torch.from_numpy(value).reshape(*self.batch_size, -1).to(self.device)
-        if self.observe_achieved_goal:
-            out[k.observation] = torch.cat([out[k.achieved_goal], out[k.observation]], dim=-1)
-        out[k.is_success] = torch.from_numpy(success).reshape(*self.batch_size, 1).to(self.device)
-        return out
+        # numpy arrays in the entries' final shapes, filled row by row, then one from_numpy each: torch ops
+        # cost microseconds each through the dispatcher, and stack/cast/cat/view were ~60 us a batched Ant step.
+        # Fresh arrays every call: rollouts keep every step's tensors.
+        k, n, shape = self.keys, self.num_envs, tuple(self.batch_size)
+        observation = np.empty((n, self.observation_dim), np.float32)
+        achieved = np.empty((n, self.goal_dim), np.float32)
+        desired = np.empty((n, self.goal_dim), np.float32)
+        lead = self.goal_dim if self.observe_achieved_goal else 0
+        for i, o in enumerate(obs):
+            achieved[i] = o["achieved_goal"]
+            desired[i] = o["desired_goal"]
+            observation[i, lead:] = o["observation"]
+        if lead:
+            observation[:, :lead] = achieved
+        return {
+            k.observation: torch.from_numpy(observation.reshape(*shape, -1)),
+            k.achieved_goal: torch.from_numpy(achieved.reshape(*shape, -1)),
+            k.desired_goal: torch.from_numpy(desired.reshape(*shape, -1)),
+            k.is_success: torch.from_numpy(success.reshape(*shape, 1)),
+        }
+
+    def _make_td(self, out: dict) -> TensorDictBase:
+        """The step/reset output. On CPU without TensorDict's per-entry checks: every entry is built here in
+        its spec's shape and dtype, and the checks are ~40 us a step."""
+        if self._fast_td:
+            return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device, nested=False)
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        k = self.keys
-        actions = tensordict.get(k.action).detach().cpu().reshape(self.num_envs, -1).numpy().astype(np.float64)
-        goals = tensordict.get(k.desired_goal).detach().cpu().reshape(self.num_envs, -1).numpy().astype(np.float64)
-        obs, rewards, success = [], np.empty(self.num_envs, np.float32), np.empty(self.num_envs, bool)
+        k, n, column = self.keys, self.num_envs, (*self.batch_size, 1)
+        # numpy(force=True) is detach + cpu in one call
+        actions = tensordict.get(k.action).numpy(force=True).reshape(n, -1).astype(np.float64)
+        goals = tensordict.get(k.desired_goal).numpy(force=True).reshape(n, -1).astype(np.float64)
+        # goal-override contract (see module docstring), against a cache of the sims' goals: most steps carry
+        # the goals of the step before, and comparing bytes is ~10x cheaper than an elementwise comparison
+        if goals.tobytes() != self._sim_goals.tobytes():
+            for i in np.flatnonzero((goals != self._sim_goals).any(axis=1)):
+                self._set_simulator_goal(self._sims[i], goals[i])
+                self._sim_goals[i] = goals[i]
+        obs, rewards, success = [], np.empty(n, np.float32), np.empty(n, bool)
         for i, sim in enumerate(self._sims):
-            self._set_simulator_goal(sim, goals[i])  # goal-override contract (see module docstring)
             o, r, _, _, info = sim.step(actions[i])
             obs.append(o)
             rewards[i], success[i] = self._step_reward_success(r, info)
         np.add(self._elapsed, 1, out=self._elapsed)  # in place: `+=` would go through nn.Module.__setattr__
-        truncated = torch.from_numpy(self._elapsed >= self.max_episode_steps).view(*self.batch_size, 1)
-        truncated = truncated.to(self.device)
+        truncated = (self._elapsed >= self.max_episode_steps).reshape(column)
         out = self._obs_td(obs, success)
-        out[k.reward] = torch.from_numpy(rewards).view(*self.batch_size, 1).to(self.device)
-        out[k.truncated] = truncated
-        out[k.terminated] = torch.zeros_like(truncated)
-        out[k.done] = truncated.clone()
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+        out[k.reward] = torch.from_numpy(rewards.reshape(column))
+        # three arrays, not views of one: a consumer writing one flag in place must not change the others
+        out[k.truncated] = torch.from_numpy(truncated)
+        out[k.terminated] = torch.from_numpy(np.zeros(column, bool))
+        out[k.done] = torch.from_numpy(truncated.copy())
+        return self._make_td(out)
 
     def _step_proc_data(self, next_tensordict_out: TensorDictBase) -> TensorDictBase:
         # torchrl's version reshapes the reward and fills missing done keys; _step already writes every
@@ -220,14 +247,15 @@ class RoboticsGoalEnv(EnvBase):
             if mask is None or mask[i]:
                 o = self._reset_simulator(sim)
                 self._elapsed[i] = 0
+                self._sim_goals[i] = sim.goal
             else:  # partial reset: the others report where they are
                 o = self._current_obs(sim)
             obs.append(o)
         success = np.array([self._is_success(sim, o) for sim, o in zip(self._sims, obs)])
         out = self._obs_td(obs, success)
-        zeros = torch.zeros(*self.batch_size, 1, dtype=torch.bool, device=self.device)
-        out[k.done], out[k.terminated], out[k.truncated] = zeros, zeros.clone(), zeros.clone()
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+        for key in (k.done, k.terminated, k.truncated):
+            out[key] = torch.zeros(*self.batch_size, 1, dtype=torch.bool)
+        return self._make_td(out)
 
     def _set_seed(self, seed: int | None) -> None:
         # copy i is seeded with the i-th link of torchrl's seed chain (seed, g(seed), g(g(seed)), ...), as

@@ -162,3 +162,30 @@ def set_rng_state(state: dict[str, Any]) -> None:
     np.random.set_state((n["name"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
     p = state["python"]
     random.setstate((p["version"], tuple(int(x) for x in p["internal"].tolist()), p["gauss"]))
+
+
+def logged_epochs(run_dir: str | Path) -> int:
+    """The last epoch in ``run_dir/metrics.jsonl`` (0 without one): what a run folder shows it has done."""
+    import json
+
+    path = Path(run_dir) / "metrics.jsonl"
+    if not path.is_file():
+        return 0
+    epochs = [json.loads(line).get("epoch", 0) for line in path.read_text().splitlines() if line.strip()]
+    return int(max(epochs, default=0))
+
+
+def set_aside_metrics(run_dir: str | Path) -> list[Path]:
+    """Rename a run folder's metric files (``metrics.jsonl``, ``csv/``) to ``*.stale`` names, replacing older
+    ones, so that a run started again in the folder neither appends to them nor loses them."""
+    import shutil
+
+    run_dir, moved = Path(run_dir), []
+    for name, stale in (("metrics.jsonl", "metrics.stale.jsonl"), ("csv", "csv.stale")):
+        source, target = run_dir / name, run_dir / stale
+        if source.exists():
+            if target.is_dir():
+                shutil.rmtree(target)
+            source.replace(target)
+            moved.append(target)
+    return moved
