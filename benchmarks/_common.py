@@ -7,6 +7,7 @@ through an explicit ``--out``, a file that holds a full run.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -22,6 +23,26 @@ def results_path(name: str, quick: bool, out: str | os.PathLike | None = None) -
     if out is not None:
         return Path(out)
     return RESULTS_DIR / (f"{name}.quick.json" if quick else f"{name}.json")
+
+
+def benchmark_parser(name: str, doc: str | None, quick_help: str, threads: int | None = 1) -> argparse.ArgumentParser:
+    """The options every benchmark has: ``--quick`` (``quick_help`` says what it shrinks; under a minute, same
+    keys), ``--out`` (default ``results/<name>[.quick].json``) and ``--threads`` (default ``threads``; 0 or
+    None: torch's own default). Apply ``--threads`` with :func:`set_threads`."""
+    parser = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help=quick_help)
+    kept = f"default {threads}" if threads else "default: torch's own"
+    parser.add_argument(
+        "--threads", type=int, default=threads, help=f"torch.set_num_threads ({kept}; 0 keeps torch's default)"
+    )
+    parser.add_argument("--out", type=Path, default=None, help=f"default: results/{name}[.quick].json")
+    return parser
+
+
+def set_threads(threads: int | None) -> None:
+    """``torch.set_num_threads(threads)`` unless ``threads`` is 0 or None (torch's default)."""
+    if threads:
+        torch.set_num_threads(threads)
 
 
 def machine_info() -> dict[str, object]:

@@ -9,23 +9,19 @@ the floor any format must pay).
 
 from __future__ import annotations
 
-import argparse
 import os
 import tempfile
 import time
-from pathlib import Path
 
 import torch
 from tensordict import TensorDict
 
-from _common import machine_info, results_path, write_result
+from _common import benchmark_parser, machine_info, results_path, set_threads, write_result
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--quick", action="store_true", help="2e5 transitions instead of 1e6")
-    parser.add_argument("--out", type=Path, default=None, help="default: results/checkpoint[.quick].json")
-    args = parser.parse_args()
+    args = benchmark_parser("checkpoint", __doc__, "2e5 transitions instead of 1e6", threads=None).parse_args()
+    set_threads(args.threads)
     os.environ.setdefault("RL_WARNINGS", "0")
     from vds_torchrl.config import compose_config
     from vds_torchrl.trainers import Trainer

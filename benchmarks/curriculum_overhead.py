@@ -20,17 +20,13 @@ Target: every curriculum here <= 1.2x a HER epoch.
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import tempfile
 import time
 from collections import defaultdict
-from pathlib import Path
 
-import torch
-
-from _common import machine_info, results_path, write_result
+from _common import benchmark_parser, machine_info, results_path, set_threads, write_result
 
 CURRICULA = ("uniform", "alp_gmm", "covar_gmm", "riac", "goal_gan", "mega", "omega")
 TARGET_RATIO = 1.2
@@ -89,14 +85,10 @@ def instrument(trainer, seconds: dict[str, float], counts: dict[str, int]) -> No
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="3 cycles each, shrunk refit periods (under a minute)")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1; 0: torch's default)")
-    parser.add_argument("--out", type=Path, default=None, help="default: results/curriculum_overhead[.quick].json")
+    parser = benchmark_parser("curriculum_overhead", __doc__, "3 cycles each, shrunk refit periods (under a minute)")
     args = parser.parse_args()
     os.environ.setdefault("RL_WARNINGS", "0")
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    set_threads(args.threads)
     rounds, cycles = (1, 3) if args.quick else (3, 50)
     t_start, load_start = time.perf_counter(), os.getloadavg()[0]
     loop_s: dict[str, list[float]] = defaultdict(list)

@@ -32,15 +32,13 @@ the architecture issue's limit is 5%; per Ant maze ``<name>_raw_steps_per_s``, `
 
 from __future__ import annotations
 
-import argparse
 import time
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import torch
 
-from _common import machine_info, results_path, write_result
+from _common import benchmark_parser, machine_info, results_path, set_threads, write_result
 from vds_torchrl.envs.ant_maze import START_CELLS, AntMazeGoalEnv
 from vds_torchrl.envs.registry import ENVS
 from vds_torchrl.envs.robotics import RoboticsGoalEnv, _register_robotics
@@ -174,13 +172,10 @@ def time_ant_mazes(num_envs: int, rounds: int) -> dict[str, float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="fewer episodes (under a minute)")
+    parser = benchmark_parser("env_step", __doc__, "fewer episodes (under a minute)")
     parser.add_argument("--num-envs", type=int, default=2)
-    parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
-    parser.add_argument("--out", type=Path, default=None, help="default: results/env_step[.quick].json")
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+    set_threads(args.threads)
     from torchrl.envs import ParallelEnv, SerialEnv
 
     episodes = 4 if args.quick else 20

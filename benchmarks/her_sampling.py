@@ -26,17 +26,15 @@ Writes ``benchmarks/results/her_sampling.json`` (``--quick``: ``her_sampling.qui
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import time
 import warnings
-from pathlib import Path
 
 import torch
 from tensordict import TensorDict
 
-from _common import machine_info, results_path, write_result
+from _common import benchmark_parser, machine_info, results_path, set_threads, write_result
 
 N_EPISODES, T = 20_000, 50
 OBS, GOAL, ACT = 25, 3, 4
@@ -124,17 +122,11 @@ def time_calls(fn, n: int) -> list[float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="fewer calls (same 1e6 transitions)")
-    parser.add_argument(
-        "--threads", type=int, default=None, help="torch.set_num_threads (default: leave torch's default)"
-    )
-    parser.add_argument("--out", type=Path, default=None, help="default: results/her_sampling[.quick].json")
+    parser = benchmark_parser("her_sampling", __doc__, "fewer calls (same 1e6 transitions)", threads=None)
     args = parser.parse_args()
     os.environ.setdefault("RL_WARNINGS", "0")
     warnings.filterwarnings("ignore", message="Got conflicting batch_sizes")  # sample(3000) on a batch_size=256 buffer
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    set_threads(args.threads)
     from vds_torchrl.envs.families import DistanceThresholdFamily
 
     t_start = time.perf_counter()

@@ -12,13 +12,11 @@ Writes ``benchmarks/results/maze_throughput.json`` (``--quick``: ``maze_throughp
 
 from __future__ import annotations
 
-import argparse
 import time
-from pathlib import Path
 
 import torch
 
-from _common import machine_info, results_path, write_result
+from _common import benchmark_parser, machine_info, results_path, set_threads, write_result
 from vds_torchrl.envs.maze import MazeEnv, maze_dynamics
 from vds_torchrl.keys import DEFAULT_KEYS
 
@@ -78,12 +76,10 @@ def bench(maze: str, b: int, min_time: float) -> dict[str, float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="short timings (a few seconds)")
+    parser = benchmark_parser("maze_throughput", __doc__, "short timings (a few seconds)")
     parser.add_argument("--maze", default="A", choices=["A", "B", "C"])
-    parser.add_argument("--out", type=Path, default=None, help="default: results/maze_throughput[.quick].json")
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    set_threads(args.threads)
     min_time = 0.3 if args.quick else 2.0
 
     result: dict[str, object] = {

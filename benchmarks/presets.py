@@ -21,15 +21,12 @@ reference's); ``reference`` names it.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
-import torch
-
-from _common import machine_info, results_path, write_result
+from _common import benchmark_parser, machine_info, results_path, set_threads, write_result
 
 REFERENCE = "ddpg_her/fp32"
 #: preset -> overrides that make it (each preset's own envs; a small buffer: capacity does not change the cost)
@@ -76,12 +73,8 @@ def time_round(trainer, updates: int) -> tuple[float, float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="fewer rounds and updates (under a minute)")
-    parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
-    parser.add_argument("--out", type=Path, default=None, help="default: results/presets[.quick].json")
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+    args = benchmark_parser("presets", __doc__, "fewer rounds and updates (under a minute)").parse_args()
+    set_threads(args.threads)
     rounds, updates = (2, 3) if args.quick else (5, 20)
     names = [f"{p}/{precision}" for p in PRESETS for precision in ("fp32", "bf16")]
     samples: dict[str, dict[str, list[float]]] = {n: {"collect_s": [], "update_ms": []} for n in names}

@@ -39,7 +39,6 @@ the machine's torch version, CPU capability, core and thread counts.
 
 from __future__ import annotations
 
-import argparse
 import copy
 import cProfile
 import os
@@ -48,13 +47,12 @@ import statistics
 import tempfile
 import time
 from collections import defaultdict
-from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
-from _common import machine_info, results_path, write_result
+from _common import benchmark_parser, machine_info, results_path, set_threads, write_result
 
 ENV_ID = "FetchPush-v4"
 T = 50
@@ -429,19 +427,13 @@ def profile_cycles(trainer, n_cycles: int, top: int = 15) -> list[dict[str, obje
 
 # ---------------------------------------------------------------------------- main
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="fewer, shorter rounds (under a minute)")
-    parser.add_argument(
-        "--threads", type=int, default=None, help="torch.set_num_threads (default: leave torch's default)"
-    )
+    parser = benchmark_parser("throughput", __doc__, "fewer, shorter rounds (under a minute)", threads=None)
     parser.add_argument("--device", default="cpu", help="device of our trainer and the pure-torch update (default cpu)")
     parser.add_argument("--no-sb3", action="store_true", help="skip stable-baselines3 even if installed")
     parser.add_argument("--no-profile", action="store_true", help="skip the cProfile pass")
-    parser.add_argument("--out", type=Path, default=None, help="default: results/throughput[.quick].json")
     args = parser.parse_args()
     os.environ.setdefault("RL_WARNINGS", "0")
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    set_threads(args.threads)
 
     rounds, cycles = (2, 2) if args.quick else (6, 4)
     load_start = load_average()

@@ -36,12 +36,10 @@ Writes ``benchmarks/results/vds_overhead.json`` (``--quick``: ``vds_overhead.qui
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import tempfile
 import time
-from pathlib import Path
 
 import torch
 import torch.nn.functional as F
@@ -49,7 +47,7 @@ from tensordict import TensorDict
 from torch import nn
 from torchrl.envs import TransformedEnv
 
-from _common import machine_info, results_path, write_result
+from _common import benchmark_parser, machine_info, results_path, set_threads, write_result
 
 ENV_ID, ENV_NAME = "FetchPush-v4", "fetch_push"
 NUM_ENVS, N_CANDIDATES, MEMBERS = 2, 1000, 3
@@ -269,23 +267,14 @@ def bench_epochs(
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="few calls and cycles (under a minute)")
-    parser.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="torch threads (default 1: the paper's 1-CPU setting, immune to OpenMP oversubscription on a "
-        "shared machine; 0 keeps torch's default)",
-    )
+    # threads 1 by default: the paper's 1-CPU setting, immune to OpenMP oversubscription on a shared machine
+    parser = benchmark_parser("vds_overhead", __doc__, "few calls and cycles (under a minute)")
     parser.add_argument(
         "--precision", default="fp32", choices=["fp32", "bf16"], help="trainer.precision of the epoch ratios"
     )
     parser.add_argument("--compile", action="store_true", help="trainer.compile=true for the epoch ratios")
-    parser.add_argument("--out", type=Path, default=None, help="default: results/vds_overhead[.quick].json")
     args = parser.parse_args()
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    set_threads(args.threads)
     load_start = os.getloadavg()[0]
     t0 = time.perf_counter()
     proposal = bench_proposal(n_calls=10 if args.quick else 100)
