@@ -63,12 +63,7 @@ def time_round(trainer, updates: int) -> tuple[float, float]:
     t0 = time.perf_counter()
     trainer.store(trainer.collect())
     t1 = time.perf_counter()
-    saved = trainer.cfg.algo.n_batches
-    trainer.cfg.algo.n_batches = updates
-    try:
-        trainer.update()
-    finally:
-        trainer.cfg.algo.n_batches = saved
+    trainer.update(updates)
     return t1 - t0, (time.perf_counter() - t1) / updates
 
 

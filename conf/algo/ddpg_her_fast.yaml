@@ -1,6 +1,6 @@
 # The strong preset for a 2-core CPU (issue 15): mrl's FetchPush settings (ddpg_her_mrl) at a quarter
-# of the update cost, for `trainer.precision=bf16`. Run it with 8 envs:
-# `vds-train algo=ddpg_her_fast env=fetch_push env.num_envs=8 trainer.precision=bf16`.
+# of the update cost, for `trainer.precision=auto` (bf16 on AMX / AVX512-BF16 CPUs). Run it with 8 envs:
+# `vds-train algo=ddpg_her_fast env=fetch_push env.num_envs=8 trainer.precision=auto`.
 # Everything else is mrl's (GELU, orthogonal init, future-only warm-up). How it was chosen and
 # what it reaches: docs/results/backbones/README.md.
 defaults:

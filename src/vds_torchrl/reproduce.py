@@ -111,8 +111,8 @@ STAGES.register(
     Stage(
         "Backbones and presets: FetchPush to 250k with the fast and mrl presets, SAC+HER on MazeA (issue 15)",
         (
-            ("algo=ddpg_her_fast", *PUSH_250K_8_ENVS, "trainer.precision=bf16", "seed=0,1", BY_ALGO),
-            ("algo=ddpg_her_mrl", *PUSH_250K_8_ENVS, "trainer.precision=bf16", "seed=0", BY_ALGO),
+            ("algo=ddpg_her_fast", *PUSH_250K_8_ENVS, "trainer.precision=auto", "seed=0,1", BY_ALGO),
+            ("algo=ddpg_her_mrl", *PUSH_250K_8_ENVS, "trainer.precision=auto", "seed=0", BY_ALGO),
             (
                 "algo=sac_her",
                 "env=maze_a",
@@ -123,7 +123,8 @@ STAGES.register(
             ),
         ),
         notes=(
-            "FetchPush presets in bf16 (the fastest mode with learning parity for HER, docs/results/speed); "
+            "FetchPush presets with `trainer.precision=auto`: bf16 (the fastest mode with learning parity for HER, "
+            "docs/results/speed) on CPUs with AMX or AVX512-BF16, fp32 elsewhere (emulated bf16 is ~10x slower); "
             "run folders are `runs/<env>/<algo>_<curriculum>/seed=<n>`.",
         ),
     ),

@@ -27,6 +27,17 @@ def test_precision_choice(monkeypatch, precision, amx, device, expected):
     assert autocast.dtype == expected and autocast.device_type == device
 
 
+@pytest.mark.parametrize("fast", [True, False])
+def test_bf16_on_a_cpu_without_bf16_hardware_warns(monkeypatch, caplog, fast):
+    """Emulated bf16 was 10-20x slower than fp32 on an AVX2-only CPU: asking for it there says so."""
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: fast)
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: fast)
+    with caplog.at_level("WARNING", logger="vds_torchrl"):
+        assert resolve_precision("bf16", torch.device("cpu")).dtype == torch.bfloat16
+    warned = [r.getMessage() for r in caplog.records if "emulates bf16" in r.getMessage()]
+    assert bool(warned) != fast and all("trainer.precision=auto" in m for m in warned)
+
+
 def _filled_trainer(compose, tiny, tmp_path, precision, curriculum="uniform"):
     cfg = compose([*tiny, "env=maze_a", f"curriculum={curriculum}", f"trainer.precision={precision}", "seed=1"])
     trainer = Trainer(cfg, tmp_path / precision, callbacks=[])

@@ -8,9 +8,12 @@ to fp32 by the networks themselves (:mod:`vds_torchrl.modules.networks`).
 from __future__ import annotations
 
 import contextlib
+import logging
 from dataclasses import dataclass
 
 import torch
+
+log = logging.getLogger("vds_torchrl")
 
 
 def bf16_is_fast(device: torch.device) -> bool:
@@ -43,6 +46,13 @@ class Autocast:
 def resolve_precision(precision: str, device: torch.device) -> Autocast:
     """``trainer.precision`` (fp32 | bf16 | auto) on ``device`` -> the :class:`Autocast` to use."""
     precision = str(precision)  # a Precision member prints as its value
+    if precision == "bf16" and not bf16_is_fast(device):
+        # measured on an AVX2-only CPU (benchmarks/presets.py): bf16 updates 10-20x slower than fp32
+        log.warning(
+            "trainer.precision=bf16 on a CPU without AMX or AVX512-BF16 (%s): torch emulates bf16 there, "
+            "about 10x slower than fp32; trainer.precision=auto picks the faster one",
+            torch.backends.cpu.get_cpu_capability(),
+        )
     bf16 = precision == "bf16" or (precision == "auto" and bf16_is_fast(device))
     return Autocast(device.type, torch.bfloat16 if bf16 else None)
 

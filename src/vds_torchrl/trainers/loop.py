@@ -91,11 +91,12 @@ class Trainer:
         sample = self.replay.sample_from(torch.as_tensor(rows, device=self.device).view(-1), rollout.numel())
         self.agent.update_normalizer(sample.get(self.keys.observation), sample.get(self.keys.desired_goal))
 
-    def update(self) -> dict[str, float]:
-        """``algo.n_batches`` agent updates; their mean losses (none before ``algo.warmup_steps``)."""
+    def update(self, n: int | None = None) -> dict[str, float]:
+        """``n`` (default ``algo.n_batches``) agent updates; their mean losses (none before ``algo.warmup_steps``)."""
         if self.env_steps < self.cfg.algo.warmup_steps:
             return {}
-        losses = [self.agent.update(self.replay.sample()) for _ in range(self.cfg.algo.n_batches)]
+        n = self.cfg.algo.n_batches if n is None else n
+        losses = [self.agent.update(self.replay.sample()) for _ in range(n)]
         return {k: v.item() for k, v in torch.stack(losses).mean().items()}
 
     def run_cycle(self, progress: EpochProgress | None = None) -> None:
