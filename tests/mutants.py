@@ -131,6 +131,13 @@ def env_copies_seeded_seed_plus_i() -> None:
     replace_in_method(RoboticsGoalEnv, "_set_seed", [("seed_generator(copy_seed)", "copy_seed + 1")])
 
 
+def env_goal_cache_kept_over_reset() -> None:
+    """The sims' goal cache is not refreshed at a reset: a goal injected again after it is skipped."""
+    from vds_torchrl.envs.robotics import RoboticsGoalEnv
+
+    replace_in_method(RoboticsGoalEnv, "_reset", [("self._sim_goals[i] = sim.goal", "pass")])
+
+
 # name -> (patch, test files run against it); "none" is the unmutated code, which must pass
 MUTANTS = {
     "none": (lambda: None, [HER_TESTS, EXPLORATION_TESTS, ANT_TESTS, ROBOTICS_TESTS]),
@@ -144,6 +151,10 @@ MUTANTS = {
     "env-copies-seeded-seed-plus-i": (
         env_copies_seeded_seed_plus_i,
         [ROBOTICS_TESTS + "::test_run_seeds_never_share_an_env_stream"],  # in-process: workers hang patched
+    ),
+    "env-goal-cache-kept-over-reset": (
+        env_goal_cache_kept_over_reset,
+        [ROBOTICS_TESTS + "::test_a_goal_injected_again_after_a_reset_reaches_the_simulator"],
     ),
 }
 
