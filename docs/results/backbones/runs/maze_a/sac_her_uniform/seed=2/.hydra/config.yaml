@@ -21,6 +21,8 @@ algo:
   batch_size: 1000
   n_batches: 40
   layer_norm: false
+  activation: relu
+  init: xavier
   target_update_every: 0
   warmup_steps: 0
   random_steps: 0
@@ -28,6 +30,7 @@ algo:
     enabled: true
     replay_k: 4.0
     actual_k: 0.0
+    future_warm_up: 0
   normalizer:
     eps: 0.01
     clip: 5.0

@@ -126,8 +126,8 @@ hydra:
     name: cli
     chdir: false
     override_dirname: algo=sac_her,curriculum=uniform,env=maze_a,resume=auto,seed=2,trainer.n_epochs=30,trainer.progress_bar=False,viz.every=0
-    id: '5'
-    num: 5
+    id: '0'
+    num: 0
     config_name: config
     env_set: {}
     env_copy: []
