@@ -58,9 +58,11 @@ def train(cfg: DictConfig) -> float:
         FILENAME,
         CheckpointError,
         checkpoint_config,
+        keep_original_hydra_files,
         load_checkpoint,
         logged_epochs,
         resolve_checkpoint,
+        restore_original_hydra_files,
         set_aside_metrics,
     )
     from vds_torchrl.viz.callbacks import run_callbacks
@@ -73,7 +75,12 @@ def train(cfg: DictConfig) -> float:
             if checkpoint is not None:  # the folder's run must be this config's run, not another one's
                 check_same_run(checkpoint_config(load_checkpoint(checkpoint), checkpoint), cfg, checkpoint)
             elif (logged := logged_epochs(run_dir)) >= cfg.trainer.n_epochs:
-                # a committed run: its metrics travel with the repository, its checkpoint does not
+                # a committed run: its metrics travel with the repository, its checkpoint does not. Hydra has
+                # just rewritten its .hydra files for this command: put the run's own back, then compare
+                if (original := restore_original_hydra_files(run_dir)) is not None:
+                    from omegaconf import OmegaConf
+
+                    check_same_run(OmegaConf.load(original), cfg, original)
                 print(
                     f"vds-train: nothing left to train: {run_dir} logged its {cfg.trainer.n_epochs} epochs "
                     f"(no {FILENAME} there to extend it)",
@@ -95,6 +102,8 @@ def train(cfg: DictConfig) -> float:
         trainer = Trainer(cfg, run_dir, callbacks=run_callbacks(cfg))
         if checkpoint is not None:
             trainer.resume_from(checkpoint)
+        else:  # a fresh run: keep its own .hydra files, which a later start in this folder would overwrite
+            keep_original_hydra_files(run_dir)
     except (ConfigError, CheckpointError) as err:
         fail(str(err))
     print(

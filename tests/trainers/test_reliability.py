@@ -214,21 +214,39 @@ def test_resume_auto_in_existing_folder(compose, tmp_path):
 
 
 def test_resume_auto_in_a_committed_run_folder_keeps_its_metrics(compose, tmp_path):
-    """A fresh checkout holds a sweep's metric files but not its checkpoints (git ignores them)."""
+    """A fresh checkout holds a sweep's metric files and configs but not its checkpoints (git ignores them)."""
+    from omegaconf import OmegaConf
+
     env = dict(os.environ, RL_WARNINGS="0")
     args = ["debug=smoke", "env=maze_a", "logger=none", f"hydra.run.dir={tmp_path}", "resume=auto"]
-    subprocess.run(cli(*args, "trainer.n_epochs=2"), check=True, env=env, capture_output=True, timeout=300)
+
+    def run(*extra):
+        return subprocess.run(cli(*args, *extra), env=env, capture_output=True, text=True, timeout=300)
+
+    assert run("trainer.n_epochs=2").returncode == 0
     (tmp_path / "checkpoint.pt").unlink()
     logged = (tmp_path / "metrics.jsonl").read_text()
     # done: nothing is trained again and the folder's metrics stay as they are
-    done = subprocess.run(cli(*args, "trainer.n_epochs=2"), env=env, capture_output=True, text=True, timeout=300)
+    done = run("trainer.n_epochs=2")
     assert done.returncode == 0 and "nothing left to train" in done.stdout, done.stderr[-2000:]
     assert (tmp_path / "metrics.jsonl").read_text() == logged
-    # not done: it cannot be resumed, so it starts again, and the old metrics are set aside, not appended to
-    more = subprocess.run(cli(*args, "trainer.n_epochs=3"), env=env, capture_output=True, text=True, timeout=300)
-    assert more.returncode == 0 and "starting it again from epoch 0" in more.stdout, more.stderr[-2000:]
-    assert [m["epoch"] for m in read_metrics(tmp_path)] == [1, 2, 3]
-    assert (tmp_path / "metrics.stale.jsonl").read_text() == logged
+    # another run's command in the folder is refused in one line, and the folder keeps its own .hydra files
+    other = run("trainer.n_epochs=2", "seed=7")
+    assert other.returncode != 0 and "other settings: seed (saved 0, now 7)" in other.stderr
+    assert other.stderr.strip().count("\n") == 0
+    assert OmegaConf.load(tmp_path / ".hydra" / "config.yaml").seed == 0
+    assert (tmp_path / "metrics.jsonl").read_text() == logged
+    # not done: it cannot be resumed, so it starts again; the old metrics are set aside, not appended to,
+    # and a line cut short by a killed run does not stop the count
+    with (tmp_path / "metrics.jsonl").open("a") as f:
+        f.write('{"epoch": 3, "env_ste')
+    for attempt, stale in ((1, "metrics.stale.jsonl"), (2, "metrics.stale-2.jsonl")):
+        more = run("trainer.n_epochs=3")
+        assert more.returncode == 0 and "starting it again from epoch 0" in more.stdout, more.stderr[-2000:]
+        assert [m["epoch"] for m in read_metrics(tmp_path)] == [1, 2, 3]
+        assert (tmp_path / stale).read_text().startswith(logged), attempt
+        (tmp_path / "checkpoint.pt").unlink()
+        (tmp_path / "metrics.jsonl").write_text(logged)  # as committed after the first attempt
 
 
 def test_two_resumes_leave_one_row_per_epoch(tmp_path):

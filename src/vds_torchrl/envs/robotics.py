@@ -118,9 +118,7 @@ class RoboticsGoalEnv(EnvBase):
             device=device,
         )
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
-        self._fast_td = torch.device(device).type == "cpu" and all(
-            isinstance(key, str) for key in dataclasses.astuple(keys)
-        )
+        self._flat_keys = all(isinstance(key, str) for key in dataclasses.astuple(keys))
         # the goal each simulator holds (NaN: not known), so that a step sets only the goals that changed
         self._sim_goals = np.full((num_envs, goal_dim), np.nan)
         # curricula draw candidate goals from their own stream (set_seed reseeds it); a per-instance
@@ -200,7 +198,7 @@ class RoboticsGoalEnv(EnvBase):
     def _make_td(self, out: dict) -> TensorDictBase:
         """The step/reset output. On CPU without TensorDict's per-entry checks: every entry is built here in
         its spec's shape and dtype, and the checks are ~40 us a step."""
-        if self._fast_td:
+        if self._flat_keys and self.device.type == "cpu":
             return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device, nested=False)
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
@@ -268,6 +266,7 @@ class RoboticsGoalEnv(EnvBase):
             sim.reset(seed=copy_seed)
             copy_seed = None if copy_seed is None else seed_generator(copy_seed)
         self._candidate_rng = np.random.default_rng(None if seed is None else int(seed) + 7_919)
+        self._sim_goals[:] = np.nan  # the seeding resets drew new goals
 
     def sample_goal_candidates(self, n: int) -> torch.Tensor:
         """``[*batch_size, n, goal_dim]`` goals from each env's own goal distribution at its current state.

@@ -50,7 +50,7 @@ def resolve_precision(precision: str, device: torch.device) -> Autocast:
         # measured on an AVX2-only CPU (benchmarks/presets.py): bf16 updates 10-20x slower than fp32
         log.warning(
             "trainer.precision=bf16 on a CPU without AMX or AVX512-BF16 (%s): torch emulates bf16 there, "
-            "about 10x slower than fp32; trainer.precision=auto picks the faster one",
+            "10-20x slower than fp32 in our updates; trainer.precision=auto picks the faster one",
             torch.backends.cpu.get_cpu_capability(),
         )
     bf16 = precision == "bf16" or (precision == "auto" and bf16_is_fast(device))

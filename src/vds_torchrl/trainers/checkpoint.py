@@ -165,27 +165,67 @@ def set_rng_state(state: dict[str, Any]) -> None:
 
 
 def logged_epochs(run_dir: str | Path) -> int:
-    """The last epoch in ``run_dir/metrics.jsonl`` (0 without one): what a run folder shows it has done."""
+    """The last epoch in ``run_dir/metrics.jsonl`` (0 without one): what a run folder shows it has done.
+
+    Lines that do not parse (a run killed mid-write) or carry no numeric epoch are skipped.
+    """
     import json
 
     path = Path(run_dir) / "metrics.jsonl"
-    if not path.is_file():
-        return 0
-    epochs = [json.loads(line).get("epoch", 0) for line in path.read_text().splitlines() if line.strip()]
-    return int(max(epochs, default=0))
+    epochs = [0]
+    for line in path.read_text().splitlines() if path.is_file() else []:
+        try:
+            row = json.loads(line)
+        except ValueError:
+            continue
+        epoch = row.get("epoch") if isinstance(row, dict) else None
+        if isinstance(epoch, int | float) and not isinstance(epoch, bool):
+            epochs.append(int(epoch))
+    return max(epochs)
+
+
+#: what a run started again in its folder sets aside (metric files, figures, the original .hydra files)
+SET_ASIDE = ("metrics.jsonl", "csv", "figures")
+ORIGINAL_HYDRA = ".hydra/original"  # a copy of the run's own .hydra/*.yaml: Hydra rewrites them at every start
 
 
 def set_aside_metrics(run_dir: str | Path) -> list[Path]:
-    """Rename a run folder's metric files (``metrics.jsonl``, ``csv/``) to ``*.stale`` names, replacing older
-    ones, so that a run started again in the folder neither appends to them nor loses them."""
+    """Rename a run folder's metric files and figures to ``<name>.stale[-k]`` (the first free ``k``), so that a
+    run started again in the folder neither appends to them nor overwrites them."""
+    run_dir, moved = Path(run_dir), []
+    for name in SET_ASIDE:
+        source = run_dir / name
+        if not source.exists():
+            continue
+        stem, suffix = (name.rsplit(".", 1)[0], "." + name.rsplit(".", 1)[1]) if "." in name else (name, "")
+        k, target = 1, run_dir / f"{stem}.stale{suffix}"
+        while target.exists():
+            k += 1
+            target = run_dir / f"{stem}.stale-{k}{suffix}"
+        source.replace(target)
+        moved.append(target)
+    return moved
+
+
+def keep_original_hydra_files(run_dir: str | Path) -> None:
+    """Copy the run's ``.hydra/*.yaml`` (written by Hydra for this start) to ``.hydra/original/``."""
     import shutil
 
-    run_dir, moved = Path(run_dir), []
-    for name, stale in (("metrics.jsonl", "metrics.stale.jsonl"), ("csv", "csv.stale")):
-        source, target = run_dir / name, run_dir / stale
-        if source.exists():
-            if target.is_dir():
-                shutil.rmtree(target)
-            source.replace(target)
-            moved.append(target)
-    return moved
+    hydra_dir, original = Path(run_dir) / ".hydra", Path(run_dir) / ORIGINAL_HYDRA
+    if hydra_dir.is_dir():
+        original.mkdir(parents=True, exist_ok=True)
+        for path in hydra_dir.glob("*.yaml"):
+            shutil.copy2(path, original / path.name)
+
+
+def restore_original_hydra_files(run_dir: str | Path) -> Path | None:
+    """Put the run's own ``.hydra/*.yaml`` back over the ones Hydra wrote for this start; returns the original
+    ``config.yaml`` (None for folders made before originals were kept)."""
+    import shutil
+
+    hydra_dir, original = Path(run_dir) / ".hydra", Path(run_dir) / ORIGINAL_HYDRA
+    if not (original / "config.yaml").is_file():
+        return None
+    for path in original.glob("*.yaml"):
+        shutil.copy2(path, hydra_dir / path.name)
+    return original / "config.yaml"
