@@ -81,8 +81,8 @@ def time_rollouts(env, episodes: int, t: int = T) -> float:
     return episodes * td.numel() / dt
 
 
-def time_collector_vs_rollout(num_envs: int, episodes: int, rounds: int = 5) -> tuple[float, float]:
-    """Env steps per second of the trainer's collector and of ``env.rollout``, alternating rounds."""
+def time_collector_vs_rollout(num_envs: int, episodes: int, rounds: int = 8) -> tuple[float, float]:
+    """Env steps per second of the trainer's collector and of ``env.rollout``, fastest of alternating rounds."""
     from torchrl.envs.utils import RandomPolicy
 
     from vds_torchrl.trainers.collector import EpisodeCollector
@@ -93,7 +93,7 @@ def time_collector_vs_rollout(num_envs: int, episodes: int, rounds: int = 5) -> 
     collector = EpisodeCollector(env, policy, T)
     collector.collect()  # warm-up, builds the torchrl collector
     env.rollout(T, policy, break_when_any_done=False)
-    spent = {"collector": 0.0, "rollout": 0.0}
+    spent: dict[str, list[float]] = {"collector": [], "rollout": []}
     per_round = max(1, episodes // rounds)
     for _ in range(rounds):
         t0 = time.perf_counter()
@@ -102,13 +102,12 @@ def time_collector_vs_rollout(num_envs: int, episodes: int, rounds: int = 5) -> 
         t1 = time.perf_counter()
         for _ in range(per_round):
             env.rollout(T, policy, break_when_any_done=False)
-        t2 = time.perf_counter()
-        spent["collector"] += t1 - t0
-        spent["rollout"] += t2 - t1
+        spent["collector"].append(t1 - t0)
+        spent["rollout"].append(time.perf_counter() - t1)
     collector.shutdown()
     env.close()
-    steps = rounds * per_round * T * num_envs
-    return steps / spent["collector"], steps / spent["rollout"]
+    steps = per_round * T * num_envs  # per round; the fastest round of each (see time_ant_mazes)
+    return steps / min(spent["collector"]), steps / min(spent["rollout"])
 
 
 def raw_loop(num_envs: int, env_id: str = ENV_ID, t: int = T, **make_kwargs):

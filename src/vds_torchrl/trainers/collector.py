@@ -5,45 +5,91 @@
 this project used before and whose semantics the paper's Algorithm 1 has:
 
 * the next episode's goals are drawn when the next batch starts, after this cycle's updates
-  (a VDS proposal must see the freshly trained ensemble and policy): :class:`DeferReset`
-  hides the time-limit ``done`` from the collector's automatic reset, and the collector resets
-  every env at the start of each batch instead;
+  (a VDS proposal must see the freshly trained ensemble and policy): :func:`defer_resets` hides
+  the time-limit ``done`` from the collector's automatic reset, and the collector resets every
+  env at the start of each batch instead;
 * the collector is built at the first batch, so its initial reset is that episode's reset
   (also after a resume, when the env's RNG streams have been restored).
 """
 
 from __future__ import annotations
 
+import contextlib
+
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.envs.batched_envs import BatchedEnvBase
 from torchrl.envs.transforms import Transform
 
 
-class DeferReset(Transform):
-    """Keep the collector from resetting a finished episode at once; the next batch resets it.
+def defer_resets(done_keys):
+    """A post-``step_mdp`` hook that keeps the collector from resetting a finished episode at once.
 
-    The stored step keeps its ``("next", "done")``; only the carried state the policy would
-    read next loses it, so ``step_and_maybe_reset`` does not reset mid-cycle.
+    The stored step keeps its ``("next", "done")``; only the carried state the policy would read
+    next loses it, so ``step_and_maybe_reset`` does not reset mid-cycle (the next batch resets it).
     """
 
-    def _post_step_mdp_hooks(self, tensordict: TensorDictBase, tensordict_: TensorDictBase):
-        for key in self.parent.done_keys:
+    def hook(tensordict: TensorDictBase, tensordict_: TensorDictBase):
+        for key in done_keys:
             done = tensordict_.get(key, None)
             if done is not None:
                 tensordict_.set(key, torch.zeros_like(done))
         return tensordict, tensordict_
 
+    return hook
+
+
+class DeferReset(Transform):
+    """:func:`defer_resets` as a transform, for envs whose own ``step_and_maybe_reset`` runs no hook
+    (torchrl's batched envs, e.g. ``env.workers=true`` without a curriculum transform)."""
+
+    def _post_step_mdp_hooks(self, tensordict: TensorDictBase, tensordict_: TensorDictBase):
+        return defer_resets(self.parent.done_keys)(tensordict, tensordict_)
+
 
 class EpisodeCollector:
-    """Collect one episode of ``episode_length`` steps per env per call, as ``[num_envs, T]``."""
+    """Collect one episode of ``episode_length`` steps per env per call, as ``[num_envs, T]``.
+
+    The deferral hook sits on the innermost env while a batch is collected: torchrl's
+    ``TransformedEnv`` runs its base env's hook after its transforms', and an extra
+    ``TransformedEnv`` layer of its own cost ~8% of a FetchPush step (``benchmarks/env_step.py``).
+    """
 
     def __init__(self, env: EnvBase, policy: TensorDictModuleBase, episode_length: int) -> None:
-        self.env = TransformedEnv(env, DeferReset(), auto_unwrap=False)  # leave the curriculum's env as it is
+        inner = env
+        while isinstance(inner, TransformedEnv):
+            inner = inner.base_env
+        if isinstance(env, BatchedEnvBase):  # its own step_and_maybe_reset skips hooks: wrap it
+            self.env, self._hooked = TransformedEnv(env, DeferReset(), auto_unwrap=False), None
+        else:  # leave the curriculum's env as it is
+            self.env, self._hooked = env, inner
         self.policy, self.episode_length = policy, int(episode_length)
         self._collector: Collector | None = None
+
+    @contextlib.contextmanager
+    def _deferring(self):
+        if self._hooked is None:
+            yield
+            return
+        previous = self._hooked.__dict__.get("_post_step_mdp_hooks")
+        defer = defer_resets(self.env.done_keys)
+
+        def hook(tensordict, tensordict_):
+            if previous is not None:
+                tensordict, tensordict_ = previous(tensordict, tensordict_)
+            return defer(tensordict, tensordict_)
+
+        self._hooked._post_step_mdp_hooks = hook
+        try:
+            yield
+        finally:
+            if previous is None:
+                del self._hooked._post_step_mdp_hooks
+            else:
+                self._hooked._post_step_mdp_hooks = previous
 
     def _build(self) -> Collector:
         return Collector(
@@ -62,12 +108,13 @@ class EpisodeCollector:
     @torch.no_grad()
     def collect(self) -> TensorDictBase:
         """The next batch of whole episodes, ``[num_envs, T]``."""
-        if self._collector is None:
-            self._collector = self._build()
-            batch = self._collector.next()
-            self._collector.reset_at_each_iter = True  # from now on, each batch starts with a reset
-            return batch
-        return self._collector.next()
+        with self._deferring():
+            if self._collector is None:
+                self._collector = self._build()
+                batch = self._collector.next()
+                self._collector.reset_at_each_iter = True  # from now on, each batch starts with a reset
+                return batch
+            return self._collector.next()
 
     def shutdown(self) -> None:
         if self._collector is not None:
