@@ -96,3 +96,15 @@ def test_collector_batches_equal_env_rollouts(compose, tiny, tmp_path, curriculu
             assert torch.equal(ours.get(key), ref.get(key)), key
         assert ours.get(("next", "done"))[:, -1].all() and not ours.get(("next", "done"))[:, :-1].any()
     assert torch.equal(batches["collector"][3], batches["rollout"][3])
+
+
+def test_collector_adds_no_env_layer_and_leaves_no_hook(compose, tiny, tmp_path):
+    """The reset deferral rides on the innermost env only while a batch is collected: no extra
+    TransformedEnv per step (~8% of a FetchPush step), and the env behaves as before outside ``collect``."""
+    cfg = compose([*tiny, "env=maze_a", "curriculum=vds", "curriculum.n_candidates=16"])
+    t = Trainer(cfg, tmp_path, callbacks=[])
+    assert t.collector.env is t.train_env
+    batch = t.collector.collect()
+    assert batch.get(("next", "done"))[:, -1].all()
+    assert "_post_step_mdp_hooks" not in t.base_env.__dict__
+    t.close()
