@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -234,6 +235,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: vds-train's exit status when SIGINT/SIGTERM stopped it (checkpoints written; the same command resumes)
+INTERRUPTED = 3
+
+
+def run_sweep(cmd: list[str]) -> int:
+    """Run one sweep to its end; a SIGTERM to ``vds-reproduce`` is passed on to the sweep (which then
+    checkpoints and stops) instead of orphaning it, and Ctrl-C waits for the sweep's own clean stop."""
+    proc = subprocess.Popen(cmd)
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: proc.send_signal(signum))
+    try:
+        while True:
+            try:
+                return proc.wait()
+            except KeyboardInterrupt:  # the terminal sent SIGINT to the sweep too: let it checkpoint
+                continue
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``vds-reproduce``; returns the exit status."""
     args = build_parser().parse_args(argv)
@@ -252,7 +272,16 @@ def main(argv: list[str] | None = None) -> int:
         for sweep in spec.sweeps:  # every sweep, whatever the others do: one diverging run blocks nothing
             cmd = train_command(sweep, runs, args.jobs, args.override, spec.figures_every)
             print("vds-reproduce:", " ".join(cmd[2:]), flush=True)
-            if subprocess.run(cmd, check=False).returncode != 0:
+            status = run_sweep(cmd)
+            if status == INTERRUPTED or status < 0:  # stopped by a signal: no later sweep, no half-made page
+                print(
+                    f"vds-reproduce: stopped (status {status}); the runs' checkpoints are written and the same "
+                    "command resumes them; the page is left as it was",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                return INTERRUPTED
+            if status != 0:
                 failed.append(" ".join(sweep))
     if not runs.exists():
         print(f"vds-reproduce: error: no runs in {runs}; run without --no-train first", file=sys.stderr)

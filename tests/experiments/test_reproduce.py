@@ -112,6 +112,20 @@ def test_a_failing_sweep_does_not_stop_the_others_and_is_listed(tmp_path, monkey
     assert "Sweeps that failed" in text and "algo.batch_size=-1" in text
 
 
+def test_an_interrupted_sweep_stops_the_stage_before_its_page(tmp_path, monkeypatch, capsys):
+    """SIGTERM/Ctrl-C stop a sweep with vds-train's status 3 (checkpoints written): the stage must not go on
+    to its next sweep (it did, so a stopped stage kept training) nor redraw its page from half-made runs."""
+    stages = Registry("stage", "stage")
+    stages.register("two", reproduce.Stage("Two sweeps", (TINY_SWEEP, TINY_SWEEP)))
+    monkeypatch.setattr(reproduce, "STAGES", stages)
+    started = []
+    monkeypatch.setattr(reproduce, "run_sweep", lambda cmd: started.append(cmd) or reproduce.INTERRUPTED)
+    status = reproduce.main(["two", "--jobs", "1", "--results", str(tmp_path)])
+    assert status == reproduce.INTERRUPTED and len(started) == 1
+    assert not (tmp_path / "README.md").exists()
+    assert "the same command resumes them" in capsys.readouterr().err
+
+
 def test_override_replaces_the_launcher_too(tmp_path):
     cmd = reproduce.train_command(("env=maze_a",), tmp_path, 2, ["hydra/launcher=slurm"], 0)
     assert cmd.count("hydra/launcher=slurm") == 1 and "hydra/launcher=parallel" not in cmd
