@@ -117,9 +117,9 @@ hydra:
     - hydra.mode=MULTIRUN
     task:
     - experiment=paper_baselines
-    - env=maze_a
-    - curriculum=uniform
-    - seed=0,1,2,3,4
+    - env=maze_a,maze_b,maze_c
+    - curriculum=alp_gmm,covar_gmm,riac,goal_gan,mega,omega
+    - seed=0,1,2
     - trainer.n_epochs=100
     - resume=auto
     - trainer.progress_bar=false
@@ -127,7 +127,7 @@ hydra:
   job:
     name: cli
     chdir: false
-    override_dirname: curriculum=uniform,env=maze_a,experiment=paper_baselines,resume=auto,seed=0,1,2,3,4,trainer.n_epochs=100,trainer.progress_bar=false,viz.every=33
+    override_dirname: curriculum=alp_gmm,covar_gmm,riac,goal_gan,mega,omega,env=maze_a,maze_b,maze_c,experiment=paper_baselines,resume=auto,seed=0,1,2,trainer.n_epochs=100,trainer.progress_bar=false,viz.every=33
     id: ???
     num: ???
     config_name: config
@@ -159,7 +159,7 @@ hydra:
       viz: default
       trainer: default
       logger: csv
-      curriculum: uniform
+      curriculum: vds
       algo: ddpg_her
       env: maze_a
       hydra/env: default
@@ -213,8 +213,8 @@ algo:
     random_eps: 0.3
     noise_eps: 0.2
 curriculum:
-  name: uniform
-  method: uniform
+  name: vds
+  method: vds
   ensemble_size: 3
   n_candidates: 1000
   disagreement: identity
