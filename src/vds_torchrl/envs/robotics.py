@@ -175,7 +175,7 @@ class RoboticsGoalEnv(EnvBase):
 
     def _obs_td(self, obs: list[dict], success: np.ndarray) -> dict:
         # numpy arrays in the entries' final shapes, filled row by row, then one from_numpy each: torch ops
-        # cost microseconds each through the dispatcher, and stack/cast/cat/view were ~60 us a batched Ant step.
+        # cost microseconds each through the dispatcher (this function: 21 -> 11 us a batched Ant step, measured).
         # Fresh arrays every call: rollouts keep every step's tensors.
         k, n, shape = self.keys, self.num_envs, tuple(self.batch_size)
         observation = np.empty((n, self.observation_dim), np.float32)
@@ -197,7 +197,7 @@ class RoboticsGoalEnv(EnvBase):
 
     def _make_td(self, out: dict) -> TensorDictBase:
         """The step/reset output. On CPU without TensorDict's per-entry checks: every entry is built here in
-        its spec's shape and dtype, and the checks are ~40 us a step."""
+        its spec's shape and dtype, and the checks cost ~5 us of a ~40 us step (no-op simulators)."""
         if self._flat_keys and self.device.type == "cpu":
             return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device, nested=False)
         return TensorDict(out, batch_size=self.batch_size, device=self.device)

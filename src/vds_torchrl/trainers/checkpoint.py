@@ -184,7 +184,7 @@ def logged_epochs(run_dir: str | Path) -> int:
     return max(epochs)
 
 
-#: what a run started again in its folder sets aside (metric files, figures, the original .hydra files)
+#: what a run started again in its folder sets aside (metric files and figures; its .hydra files it replaces)
 SET_ASIDE = ("metrics.jsonl", "csv", "figures")
 ORIGINAL_HYDRA = ".hydra/original"  # a copy of the run's own .hydra/*.yaml: Hydra rewrites them at every start
 
@@ -197,7 +197,7 @@ def set_aside_metrics(run_dir: str | Path) -> list[Path]:
         source = run_dir / name
         if not source.exists():
             continue
-        stem, suffix = (name.rsplit(".", 1)[0], "." + name.rsplit(".", 1)[1]) if "." in name else (name, "")
+        stem, suffix = Path(name).stem, Path(name).suffix  # metrics.jsonl -> metrics.stale[-k].jsonl
         k, target = 1, run_dir / f"{stem}.stale{suffix}"
         while target.exists():
             k += 1
