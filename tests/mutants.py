@@ -138,6 +138,13 @@ def env_goal_cache_kept_over_reset() -> None:
     replace_in_method(RoboticsGoalEnv, "_reset", [("self._sim_goals[i] = sim.goal", "pass")])
 
 
+def ant_lean_step_reward_zero_one() -> None:
+    """The lean Ant step returns the env's 0/1 reward, not the project's -1/0."""
+    from vds_torchrl.envs.ant_maze import AntMazeGoalEnv
+
+    replace_in_method(AntMazeGoalEnv, "_step_simulator", [("float(success) - 1.0, success", "float(success), success")])
+
+
 # name -> (patch, test files run against it); "none" is the unmutated code, which must pass
 MUTANTS = {
     "none": (lambda: None, [HER_TESTS, EXPLORATION_TESTS, ANT_TESTS, ROBOTICS_TESTS]),
@@ -152,6 +159,7 @@ MUTANTS = {
         env_copies_seeded_seed_plus_i,
         [ROBOTICS_TESTS + "::test_run_seeds_never_share_an_env_stream"],  # in-process: workers hang patched
     ),
+    "ant-lean-step-reward-0-1": (ant_lean_step_reward_zero_one, [ANT_TESTS]),
     "env-goal-cache-kept-over-reset": (
         env_goal_cache_kept_over_reset,
         [ROBOTICS_TESTS + "::test_a_goal_injected_again_after_a_reset_reaches_the_simulator"],

@@ -78,6 +78,33 @@ def test_injected_goal_is_the_simulators_goal_and_decides_success(umaze):
         np.testing.assert_allclose(marker, goal[0].numpy(), atol=1e-6)
 
 
+def test_lean_ant_step_equals_the_envs_own_step():
+    """Our step skips the Ant's locomotion reward (AntMaze discards it): observation, reward and success must
+    still be the env's own, bit for bit, near the goal and away from it."""
+    ours, twin = (AntMazeGoalEnv("AntMaze_UMaze-v5", num_envs=1, max_episode_steps=T) for _ in range(2))
+    for env in (ours, twin):
+        env.set_seed(3)
+        env.reset()
+    sim, twin_sim = ours.simulators[0], twin.simulators[0]
+    rng = np.random.default_rng(0)
+    outcomes = set()
+    for t in range(60):
+        if t % 20 == 0:  # a goal 0.3 from the Ant (success), then 3 away (failure), then near again
+            goal = sim.ant_env.data.qpos[:2] + (0.3 if t != 20 else 3.0)
+            for env, s in ((ours, sim), (twin, twin_sim)):
+                env._set_simulator_goal(s, goal)
+        action = rng.uniform(-1, 1, 8)
+        obs, reward, success = ours._step_simulator(sim, action)
+        twin_obs, twin_reward, _, _, info = twin_sim.step(action)
+        for key in ("observation", "achieved_goal", "desired_goal"):
+            np.testing.assert_array_equal(obs[key], twin_obs[key])
+        assert reward == float(twin_reward) - 1.0 and success == info["success"]
+        outcomes.add(success)
+    assert outcomes == {True, False}
+    for env in (ours, twin):
+        env.close()
+
+
 def test_episode_lasts_exactly_T_steps_when_the_goal_is_reached_early(umaze):
     """The goal sits under the Ant from step one; no termination, no new goal, truncation at T only."""
     td = umaze.reset()

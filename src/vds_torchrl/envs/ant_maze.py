@@ -68,8 +68,21 @@ class AntMazeGoalEnv(RoboticsGoalEnv):
     def _current_obs(self, sim) -> dict:
         return sim._get_obs(sim.ant_env._get_obs())
 
-    def _step_reward_success(self, reward: float, info: dict) -> tuple[float, bool]:
-        return float(reward) - 1.0, bool(info["success"])  # the env's 0/1 -> the project's -1/0
+    def _step_simulator(self, sim, action: np.ndarray) -> tuple[dict, float, bool]:
+        # AntMaze's step is the Ant's step, whose locomotion reward, health check and info AntMaze throws
+        # away, then the maze's goal reward. Here: the Ant's simulation and observation only, then the goal
+        # reward (~80 of the ~480 us an Ant step costs; tested equal to the env's step). With
+        # reset_target=False the maze never moves its goal during an episode, so nothing else is skipped.
+        if sim.render_mode == "human":  # the env renders inside its step
+            obs, reward, _, _, info = sim.step(action)
+            return obs, float(reward) - 1.0, bool(info["success"])  # the env's 0/1 -> the project's -1/0
+        ant = sim.ant_env
+        ant.do_simulation(action, ant.frame_skip)
+        ant_obs = ant._get_obs()
+        achieved = ant_obs[:2]
+        success = bool(np.linalg.norm(achieved - sim.goal) <= SUCCESS_DISTANCE)
+        obs = {"observation": ant_obs[2:], "achieved_goal": achieved, "desired_goal": sim.goal}
+        return obs, float(success) - 1.0, success
 
     def _is_success(self, sim, obs: dict) -> bool:
         return bool(np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]) <= SUCCESS_DISTANCE)

@@ -146,9 +146,10 @@ class RoboticsGoalEnv(EnvBase):
     def _current_obs(self, sim) -> dict:
         return sim._get_obs()
 
-    def _step_reward_success(self, reward: float, info: dict) -> tuple[float, bool]:
-        """The project's reward (-1 unless success, 0 at success) and success flag of one step."""
-        return reward, bool(info["is_success"])
+    def _step_simulator(self, sim, action: np.ndarray) -> tuple[dict, float, bool]:
+        """One step of ``sim``: its observation dict, the project's reward (-1 unless success, 0 at success), success."""
+        obs, reward, _, _, info = sim.step(action)
+        return obs, reward, bool(info["is_success"])
 
     def _is_success(self, sim, obs: dict) -> bool:
         return bool(sim._is_success(obs["achieved_goal"], obs["desired_goal"]))
@@ -215,9 +216,8 @@ class RoboticsGoalEnv(EnvBase):
                 self._sim_goals[i] = goals[i]
         obs, rewards, success = [], np.empty(n, np.float32), np.empty(n, bool)
         for i, sim in enumerate(self._sims):
-            o, r, _, _, info = sim.step(actions[i])
+            o, rewards[i], success[i] = self._step_simulator(sim, actions[i])
             obs.append(o)
-            rewards[i], success[i] = self._step_reward_success(r, info)
         np.add(self._elapsed, 1, out=self._elapsed)  # in place: `+=` would go through nn.Module.__setattr__
         truncated = (self._elapsed >= self.max_episode_steps).reshape(column)
         out = self._obs_td(obs, success)
