@@ -26,7 +26,6 @@ summed from the runs' ``time/epoch_s`` (CPU-hours at one torch thread per run).
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import subprocess
 import sys
@@ -176,11 +175,11 @@ def pick_goal_figures(runs: Path, points: int = 3) -> list[Path]:
 
 def cpu_hours(runs: Path) -> float:
     """Sum of every run's epoch wall times (one thread each: CPU-hours)."""
+    from vds_torchrl.trainers.metrics import read_metric_rows
+
     total = 0.0
     for metrics in runs.glob("**/metrics.jsonl"):
-        for line in metrics.read_text().splitlines():
-            if line.strip():
-                total += float(json.loads(line).get("time/epoch_s", 0.0))
+        total += sum(float(row.get("time/epoch_s", 0.0)) for row in read_metric_rows(metrics))
     return total / 3600.0
 
 

@@ -411,3 +411,23 @@ def test_resume_extends_a_finished_run_and_refuses_other_changes(tmp_path):
     lines = [line for line in changed.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "algo.lr_actor" in lines[0] and "start a new run" in lines[0]
     assert [m["epoch"] for m in read_metrics(run_dir)] == [1, 2]  # the refused resume touched nothing
+
+
+def test_every_reader_of_metrics_jsonl_skips_the_lines_a_killed_run_leaves(tmp_path):
+    """One tolerant reader behind all of them: a cut-short line, a blank one and a row that is not an object
+    (``3``, ``[1]``) are skipped by the epoch count, the curves, the compute sum and the resume cut."""
+    from vds_torchrl.reproduce import cpu_hours
+    from vds_torchrl.trainers.metrics import truncate_metric_files
+    from vds_torchrl.viz.results import read_curve
+
+    rows = [{"epoch": e, "env_steps": 1000 * e, "eval/success_rate": e / 10, "time/epoch_s": 1800.0} for e in (1, 2, 3)]
+    good = [json.dumps(r) for r in rows]
+    path = tmp_path / "run" / "metrics.jsonl"
+    path.parent.mkdir()
+    path.write_text("\n".join([good[0], "3", "", "[1]", good[1], good[2], '{"epoch": 4, "env_ste']) + "\n")
+    assert ckpt.logged_epochs(path.parent) == 3
+    steps, values = read_curve(path, "env_steps", "eval/success_rate")
+    assert steps.tolist() == [1000, 2000, 3000] and values.tolist() == [0.1, 0.2, 0.3]
+    assert cpu_hours(tmp_path) == 1.5
+    truncate_metric_files(path.parent, epoch=2, env_steps=2000)
+    assert path.read_text().splitlines() == good[:2]

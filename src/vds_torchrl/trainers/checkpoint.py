@@ -169,16 +169,11 @@ def logged_epochs(run_dir: str | Path) -> int:
 
     Lines that do not parse (a run killed mid-write) or carry no numeric epoch are skipped.
     """
-    import json
+    from vds_torchrl.trainers.metrics import read_metric_rows
 
-    path = Path(run_dir) / "metrics.jsonl"
     epochs = [0]
-    for line in path.read_text().splitlines() if path.is_file() else []:
-        try:
-            row = json.loads(line)
-        except ValueError:
-            continue
-        epoch = row.get("epoch") if isinstance(row, dict) else None
+    for row in read_metric_rows(Path(run_dir) / "metrics.jsonl"):
+        epoch = row.get("epoch")
         if isinstance(epoch, int | float) and not isinstance(epoch, bool):
             epochs.append(int(epoch))
     return max(epochs)

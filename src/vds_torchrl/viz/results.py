@@ -18,7 +18,6 @@ No wandb, no torch: it runs anywhere the sweep folder is, e.g. on a login node.
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 from collections import defaultdict
@@ -123,19 +122,13 @@ def find_run_dirs(roots: list[Path]) -> list[Path]:
 
 def read_curve(jsonl: Path, x: str, metric: str) -> tuple[np.ndarray, np.ndarray]:
     """``(steps, values)`` of ``metric`` against ``x``; a repeated step keeps its last value (appended reruns)."""
+    from vds_torchrl.trainers.metrics import read_metric_rows  # here: the trainers package imports torchrl
+
     points: dict[float, float] = {}
-    with Path(jsonl).open() as f:
-        for line in f:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                row = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # a line cut short by a run that is still writing or was killed
-            xv, yv = row.get(x), row.get(metric)
-            if isinstance(xv, (int, float)) and isinstance(yv, (int, float)) and math.isfinite(yv):
-                points[float(xv)] = float(yv)
+    for row in read_metric_rows(jsonl):  # lines cut short by a run still writing (or killed) are skipped
+        xv, yv = row.get(x), row.get(metric)
+        if isinstance(xv, (int, float)) and isinstance(yv, (int, float)) and math.isfinite(yv):
+            points[float(xv)] = float(yv)
     steps = np.array(sorted(points), dtype=float)
     return steps, np.array([points[s] for s in steps], dtype=float)
 
