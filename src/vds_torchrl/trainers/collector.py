@@ -46,8 +46,12 @@ class DeferReset(Transform):
     """:func:`defer_resets` as a transform, for envs whose own ``step_and_maybe_reset`` runs no hook
     (torchrl's batched envs, e.g. ``env.workers=true`` without a curriculum transform)."""
 
+    _defer = None  # the hook, built at the first step: the parent's done keys are known only by then
+
     def _post_step_mdp_hooks(self, tensordict: TensorDictBase, tensordict_: TensorDictBase):
-        return defer_resets(self.parent.done_keys)(tensordict, tensordict_)
+        if self._defer is None:
+            self._defer = defer_resets(self.parent.done_keys)
+        return self._defer(tensordict, tensordict_)
 
 
 class EpisodeCollector:
