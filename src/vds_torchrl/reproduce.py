@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vds_torchrl.errors import ConfigError
+from vds_torchrl.metrics_file import read_metric_rows
 from vds_torchrl.registry import Registry
 
 ZOO = "uniform,vds_light,alp_gmm,covar_gmm,riac,goal_gan,mega,omega"
@@ -175,8 +176,6 @@ def pick_goal_figures(runs: Path, points: int = 3) -> list[Path]:
 
 def cpu_hours(runs: Path) -> float:
     """Sum of every run's epoch wall times (one thread each: CPU-hours)."""
-    from vds_torchrl.trainers.metrics import read_metric_rows
-
     total = 0.0
     for metrics in runs.glob("**/metrics.jsonl"):
         total += sum(float(row.get("time/epoch_s", 0.0)) for row in read_metric_rows(metrics))

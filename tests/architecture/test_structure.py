@@ -112,3 +112,16 @@ def test_composing_a_config_does_not_import_torch() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
+
+
+def test_reading_run_folders_does_not_import_torch(tmp_path) -> None:
+    """``vds-plot`` reads sweeps where torch is not installed (a login node): its curve reader needs none."""
+    (tmp_path / "metrics.jsonl").write_text('{"epoch": 1, "env_steps": 10, "eval/success_rate": 0.5}\n')
+    code = (
+        "import sys; from vds_torchrl.viz.results import read_curve;"
+        f"print(read_curve({str(tmp_path / 'metrics.jsonl')!r}, 'env_steps', 'eval/success_rate')[1].tolist(),"
+        "'torch' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[0.5] False"

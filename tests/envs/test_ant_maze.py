@@ -78,10 +78,12 @@ def test_injected_goal_is_the_simulators_goal_and_decides_success(umaze):
         np.testing.assert_allclose(marker, goal[0].numpy(), atol=1e-6)
 
 
-def test_lean_ant_step_equals_the_envs_own_step():
+@pytest.mark.parametrize("env_id", list(START_CELLS))
+def test_lean_ant_step_equals_the_envs_own_step(env_id):
     """Our step skips the Ant's locomotion reward (AntMaze discards it): observation, reward and success must
-    still be the env's own, bit for bit, near the goal and away from it."""
-    ours, twin = (AntMazeGoalEnv("AntMaze_UMaze-v5", num_envs=1, max_episode_steps=T) for _ in range(2))
+    still be the env's own, bit for bit, near the goal and away from it, and the skipped code must have left
+    no state behind (random streams, goal, marker, simulation time)."""
+    ours, twin = (AntMazeGoalEnv(env_id, num_envs=1, max_episode_steps=T) for _ in range(2))
     for env in (ours, twin):
         env.set_seed(3)
         env.reset()
@@ -101,6 +103,11 @@ def test_lean_ant_step_equals_the_envs_own_step():
         assert reward == float(twin_reward) - 1.0 and success == info["success"]
         outcomes.add(success)
     assert outcomes == {True, False}
+    for a, b in ((sim, twin_sim), (sim.ant_env, twin_sim.ant_env)):
+        assert a.np_random.bit_generator.state == b.np_random.bit_generator.state
+    np.testing.assert_array_equal(sim.goal, twin_sim.goal)
+    np.testing.assert_array_equal(sim.ant_env.model.site_pos, twin_sim.ant_env.model.site_pos)
+    assert sim.ant_env.data.time == twin_sim.ant_env.data.time
     for env in (ours, twin):
         env.close()
 

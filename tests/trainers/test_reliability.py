@@ -414,8 +414,8 @@ def test_resume_extends_a_finished_run_and_refuses_other_changes(tmp_path):
 
 
 def test_every_reader_of_metrics_jsonl_skips_the_lines_a_killed_run_leaves(tmp_path):
-    """One tolerant reader behind all of them: a cut-short line, a blank one and a row that is not an object
-    (``3``, ``[1]``) are skipped by the epoch count, the curves, the compute sum and the resume cut."""
+    """One tolerant reader behind all of them: a cut-short line, a blank one, a row that is not an object
+    (``3``, ``[1]``) and one without a numeric epoch are skipped by the epoch count, the curves, the compute sum and the resume cut."""
     from vds_torchrl.reproduce import cpu_hours
     from vds_torchrl.trainers.metrics import truncate_metric_files
     from vds_torchrl.viz.results import read_curve
@@ -424,7 +424,9 @@ def test_every_reader_of_metrics_jsonl_skips_the_lines_a_killed_run_leaves(tmp_p
     good = [json.dumps(r) for r in rows]
     path = tmp_path / "run" / "metrics.jsonl"
     path.parent.mkdir()
-    path.write_text("\n".join([good[0], "3", "", "[1]", good[1], good[2], '{"epoch": 4, "env_ste']) + "\n")
+    path.write_text(
+        "\n".join([good[0], "3", "", "[1]", good[1], '{"epoch": null}', good[2], '{"epoch": 4, "env_ste']) + "\n"
+    )
     assert ckpt.logged_epochs(path.parent) == 3
     steps, values = read_curve(path, "env_steps", "eval/success_rate")
     assert steps.tolist() == [1000, 2000, 3000] and values.tolist() == [0.1, 0.2, 0.3]

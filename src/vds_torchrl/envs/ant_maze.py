@@ -12,7 +12,8 @@ The paper's two Ant tasks (borrowed from GoalGAN) as this project runs every goa
 * the project's reward: ``-1`` unless ``||ag - g|| <= 0.45``, ``0`` at success (the env's
   0/1 reward minus one; :class:`~vds_torchrl.envs.families.InclusiveDistanceFamily` in torch);
 * goal override: the step's ``desired_goal`` becomes the simulator's goal and its target
-  marker, so the env's reward and ``info["success"]`` follow the curriculum.
+  marker, and the reward and success are computed against the simulator's goal (as the env's
+  own step computes them: equal bit for bit, tested), so they follow the curriculum.
 
 Everything else (batching, specs, worker processes, seeds, exact resume) is
 :class:`~vds_torchrl.envs.robotics.RoboticsGoalEnv`'s.
@@ -81,6 +82,8 @@ class AntMazeGoalEnv(RoboticsGoalEnv):
         ant_obs = ant._get_obs()
         achieved = ant_obs[:2]
         success = bool(np.linalg.norm(achieved - sim.goal) <= SUCCESS_DISTANCE)
+        # views and the live goal, not the env's copies: _obs_td copies them at once, and a new goal replaces
+        # sim.goal rather than writing into it
         obs = {"observation": ant_obs[2:], "achieved_goal": achieved, "desired_goal": sim.goal}
         return obs, float(success) - 1.0, success
 

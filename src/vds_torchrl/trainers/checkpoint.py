@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from vds_torchrl.metrics_file import metric_epoch, read_metric_rows
+
 FORMAT = "vds_torchrl/checkpoint-v1"
 FILENAME = "checkpoint.pt"
 
@@ -169,14 +171,8 @@ def logged_epochs(run_dir: str | Path) -> int:
 
     Lines that do not parse (a run killed mid-write) or carry no numeric epoch are skipped.
     """
-    from vds_torchrl.trainers.metrics import read_metric_rows
-
-    epochs = [0]
-    for row in read_metric_rows(Path(run_dir) / "metrics.jsonl"):
-        epoch = row.get("epoch")
-        if isinstance(epoch, int | float) and not isinstance(epoch, bool):
-            epochs.append(int(epoch))
-    return max(epochs)
+    epochs = [e for row in read_metric_rows(Path(run_dir) / "metrics.jsonl") if (e := metric_epoch(row)) is not None]
+    return max(epochs, default=0)
 
 
 #: what a run started again in its folder sets aside (metric files and figures; its .hydra files it replaces)

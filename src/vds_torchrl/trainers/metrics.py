@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from vds_torchrl.config import LoggerBackend, WandbMode
+from vds_torchrl.metrics_file import metric_epoch, parse_metric_line, read_metric_rows  # noqa: F401 (re-exported)
 
 log = logging.getLogger(__name__)
 
@@ -360,25 +361,6 @@ def _save_resolved_config(run, config: dict[str, Any] | None) -> None:
         _warn(f"could not save the resolved config to wandb ({err}); it is in .hydra/ of the run folder")
 
 
-# ---------------------------------------------------------------------- reading
-def parse_metric_line(line: str) -> dict | None:
-    """One ``metrics.jsonl`` row, or ``None`` for a line that is blank, cut short (a run killed mid-write) or not
-    a JSON object: every reader of the file skips such lines instead of failing on them."""
-    try:
-        row = json.loads(line)
-    except ValueError:
-        return None
-    return row if isinstance(row, dict) else None
-
-
-def read_metric_rows(path: str | Path) -> list[dict]:
-    """The rows of a ``metrics.jsonl`` that parse (see :func:`parse_metric_line`); ``[]`` without the file."""
-    path = Path(path)
-    if not path.is_file():
-        return []
-    return [row for line in path.read_text().splitlines() if (row := parse_metric_line(line)) is not None]
-
-
 # ---------------------------------------------------------------------- resume
 def _rewrite(path: Path, keep) -> None:
     """Keep the lines of ``path`` for which ``keep(line)`` holds, atomically (a crash leaves the old file)."""
@@ -397,7 +379,7 @@ def truncate_metric_files(run_dir: Path, epoch: int, env_steps: int) -> None:
     run_dir = Path(run_dir)
     jsonl = run_dir / "metrics.jsonl"
     if jsonl.exists():
-        _rewrite(jsonl, lambda line: (row := parse_metric_line(line)) is not None and row.get("epoch", 0) <= epoch)
+        _rewrite(jsonl, lambda line: (e := metric_epoch(parse_metric_line(line))) is not None and e <= epoch)
     csv_dir = run_dir / CSV_DIR
     if csv_dir.is_dir():
         for path in sorted(csv_dir.rglob("*.csv")):

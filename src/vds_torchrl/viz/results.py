@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from vds_torchrl.envs.registry import ENVS
+from vds_torchrl.metrics_file import read_metric_rows
 
 # paper names of the methods: (curriculum, HER enabled) -> label
 METHOD_NAMES = {
@@ -122,8 +123,6 @@ def find_run_dirs(roots: list[Path]) -> list[Path]:
 
 def read_curve(jsonl: Path, x: str, metric: str) -> tuple[np.ndarray, np.ndarray]:
     """``(steps, values)`` of ``metric`` against ``x``; a repeated step keeps its last value (appended reruns)."""
-    from vds_torchrl.trainers.metrics import read_metric_rows  # here: the trainers package imports torchrl
-
     points: dict[float, float] = {}
     for row in read_metric_rows(jsonl):  # lines cut short by a run still writing (or killed) are skipped
         xv, yv = row.get(x), row.get(metric)
