@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import subprocess
@@ -208,8 +209,10 @@ def test_rendering_does_not_change_training(tmp_path, env):
 def test_checkpoint_command_in_process(maze_run, tmp_path):
     trainer, run_dir, _ = maze_run
     metrics_before = (run_dir / "metrics.jsonl").read_bytes()
-    assert main([str(run_dir), "--out", str(tmp_path / "out"), "--grid", "9"]) == 0
+    assert main([str(run_dir), "--out", str(tmp_path / "out"), "--grid", "9", "--frontier"]) == 0
     assert (tmp_path / "out" / "goal_space_epoch0001.png").is_file()
+    report = json.loads((tmp_path / "out" / "frontier_epoch0001.json").read_text())
+    assert report["epoch"] == 1 and 0 <= report["solved_share"] <= 1 and "frontier_vs_uniform" in report
     assert (run_dir / "metrics.jsonl").read_bytes() == metrics_before  # the run folder is left alone
     # the rebuilt trainer is the trained one: same maps, value for value
     loaded = heatmaps.load_trainer(run_dir / "checkpoint.pt", tmp_path / "scratch")
@@ -445,3 +448,31 @@ def test_frontier_mass_counts_the_rim_of_the_solved_region():
     assert (mass, share) == (pytest.approx(0.5), pytest.approx(10 / 25))
     maps.probability = np.full((5, 5), 1 / 25)  # uniform: mass = share
     assert frontier_mass(maps)[0] == pytest.approx(share)
+
+
+def test_frontier_report_measures_each_region_against_uniform_goals(tmp_path):
+    """A 12 x 12 free grid solved on its left 6 columns, Q falling to the right: all mass on columns 0-2
+    (>= 4 steps from the unsolved side) is 4x uniform deep inside, none on the frontier (columns 5-6) or
+    just outside (columns 6-7), and follows Q; uniform goals are 1x everywhere."""
+    import numpy as np
+
+    from vds_torchrl.viz.goal_maps import MazeGoalMaps, frontier_report
+
+    free = np.ones((12, 12), bool)
+    success = np.zeros((12, 12))
+    success[:, :6] = 1
+    q = -np.tile(np.arange(12.0), (12, 1))
+    p = np.zeros((12, 12))
+    p[:, :3] = 1 / 36
+    blank = np.zeros((12, 12))
+    maps = MazeGoalMaps("A", blank[0], blank, free, success, q, p, None, "", "", blank[:0], blank[0, :2], blank)
+    report = frontier_report(maps)
+    assert report["solved_share"] == 0.5
+    shares = {k: report[f"{k}_share"] for k in ("frontier", "deep_inside", "just_outside")}
+    assert shares == {"frontier": pytest.approx(2 / 12), "deep_inside": 0.25, "just_outside": pytest.approx(2 / 12)}
+    assert report["deep_inside_vs_uniform"] == pytest.approx(4.0)
+    assert report["frontier_vs_uniform"] == report["just_outside_vs_uniform"] == 0.0
+    assert report["corr_p_q"] > 0.5
+    maps.probability = np.full((12, 12), 1 / 144)
+    uniform = frontier_report(maps)
+    assert all(uniform[f"{k}_vs_uniform"] == pytest.approx(1.0) for k in shares)

@@ -44,6 +44,7 @@ __all__ = [
     "MazeGoalMaps",
     "fetch_goal_maps",
     "frontier_mass",
+    "frontier_report",
     "goal_distribution",
     "goal_values",
     "grid_goals",
@@ -286,6 +287,15 @@ def lattice_panels(trainer, free: torch.Tensor, free_goals: torch.Tensor, observ
     }
 
 
+def _near(mask: np.ndarray, steps: int = 1) -> np.ndarray:
+    """Grid points within ``steps`` 8-neighbour steps of ``mask`` (the mask itself included)."""
+    for _ in range(steps):
+        padded = np.pad(mask, 1, constant_values=False)
+        n, m = mask.shape
+        mask = np.any([padded[1 + di : 1 + di + n, 1 + dj : 1 + dj + m] for di in (-1, 0, 1) for dj in (-1, 0, 1)], 0)
+    return mask
+
+
 def frontier_mass(maps: MazeGoalMaps) -> tuple[float, float]:
     """``(mass, share)``: the curriculum's probability on the frontier of the solved region, and the
     share of free grid goals that the frontier holds (the mass a uniform curriculum puts there).
@@ -296,18 +306,35 @@ def frontier_mass(maps: MazeGoalMaps) -> tuple[float, float]:
     """
     free = maps.free
     solved = free & (np.nan_to_num(maps.success) > 0.5)
-    unsolved = free & ~solved
-
-    def near(mask: np.ndarray) -> np.ndarray:
-        padded = np.pad(mask, 1, constant_values=False)
-        n = mask.shape[0]
-        return np.any(
-            [padded[1 + di : 1 + di + n, 1 + dj : 1 + dj + n] for di in (-1, 0, 1) for dj in (-1, 0, 1)], axis=0
-        )
-
-    frontier = free & near(solved) & near(unsolved)
+    frontier = free & _near(solved) & _near(free & ~solved)
     mass = float(np.nan_to_num(maps.probability)[frontier].sum())
     return mass, float(frontier.sum() / max(1, free.sum()))
+
+
+def frontier_report(maps: MazeGoalMaps) -> dict[str, float]:
+    """Where the goal distribution puts its mass, relative to uniform goals (1.0: as uniform; NaN: empty region).
+
+    ``frontier`` (see :func:`frontier_mass`), ``deep_inside`` (solved goals >= 4 grid steps from any unsolved
+    one), ``just_outside`` (unsolved goals within 2 steps of a solved one): each region's mass divided by its
+    share of the free goals; ``solved_share``; ``corr_p_q``: correlation of the distribution with the mean Q.
+    """
+    free = maps.free
+    solved = free & (np.nan_to_num(maps.success) > 0.5)
+    unsolved = free & ~solved
+    p = np.nan_to_num(maps.probability)
+    regions = {
+        "frontier": free & _near(solved) & _near(unsolved),
+        "deep_inside": solved & ~_near(unsolved, 3),
+        "just_outside": unsolved & _near(solved, 2),
+    }
+    report = {"solved_share": float(solved.sum() / max(1, free.sum()))}
+    for name, region in regions.items():
+        share = region.sum() / max(1, free.sum())
+        report[f"{name}_share"] = float(share)
+        report[f"{name}_vs_uniform"] = float(p[region].sum() / share) if share else float("nan")
+    q = np.nan_to_num(maps.q)[free]
+    report["corr_p_q"] = float(np.corrcoef(p[free], q)[0, 1]) if q.std() > 0 and p[free].std() > 0 else float("nan")
+    return report
 
 
 def is_fetch(env) -> bool:

@@ -18,6 +18,7 @@ Command line (a run folder or a checkpoint file)::
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 import tempfile
@@ -31,6 +32,7 @@ from vds_torchrl.viz.goal_maps import (
     FetchGoalMaps,
     MazeGoalMaps,
     fetch_goal_maps,
+    frontier_report,
     goal_distribution,
     goal_values,
     grid_goals,
@@ -275,7 +277,7 @@ def plot_fetch_maps(maps: FetchGoalMaps, path: Path, title: str = "") -> Path:
 
 
 # ---------------------------------------------------------------------------- entry points
-def render_goal_figures(trainer, out_dir: str | Path, epoch: int, grid: int = 41) -> list[Path]:
+def render_goal_figures(trainer, out_dir: str | Path, epoch: int, grid: int = 41, frontier: bool = False) -> list[Path]:
     """Write the goal-space figure of the trainer's current state; returns the PNGs written.
 
     Mazes: the three panels of :func:`plot_maze_maps` on a ``grid x grid`` lattice. Ant
@@ -283,7 +285,8 @@ def render_goal_figures(trainer, out_dir: str | Path, epoch: int, grid: int = 41
     per axis (:func:`ant_goal_maps`). Fetch: the top-down view of :func:`plot_fetch_maps` with
     ``grid ** 2`` candidates. Other
     tasks (Hand: goals are poses, no meaningful 2-d view): nothing, ``[]``.
-    The file is ``out_dir / goal_space_epoch{epoch:04d}.png``.
+    The file is ``out_dir / goal_space_epoch{epoch:04d}.png``; with ``frontier`` (mazes) also
+    ``frontier_epoch{epoch:04d}.json``, :func:`~vds_torchrl.viz.goal_maps.frontier_report` of the same maps.
     """
     from vds_torchrl.envs.maze import MazeEnv
 
@@ -291,7 +294,13 @@ def render_goal_figures(trainer, out_dir: str | Path, epoch: int, grid: int = 41
     path = Path(out_dir) / FIGURE_NAME.format(epoch=epoch)
     title = f"{cfg.env.name} · curriculum {trainer.curriculum.name} · epoch {epoch} · {trainer.env_steps:,} env steps"
     if isinstance(env, MazeEnv):
-        return [plot_maze_maps(maze_goal_maps(trainer, grid), path, title)]
+        maps = maze_goal_maps(trainer, grid)
+        paths = [plot_maze_maps(maps, path, title)]
+        if frontier:
+            report = {"epoch": epoch, "env_steps": trainer.env_steps, "grid": grid, **frontier_report(maps)}
+            paths.append(path.with_name(f"frontier_epoch{epoch:04d}.json"))
+            paths[-1].write_text(json.dumps(report, indent=1) + "\n")
+        return paths
     if is_ant_maze(env):
         return [plot_ant_maps(ant_goal_maps(trainer, grid), path, f"{title} · top-down (x, y)")]
     if is_fetch(env):
@@ -314,6 +323,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="grid points per axis (default: the run's viz.grid, else 41; Ant mazes: at most 15)",
     )
     p.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
+    p.add_argument(
+        "--frontier", action="store_true", help="mazes: also write frontier_epochNNNN.json (mass vs uniform by region)"
+    )
     return p
 
 
@@ -371,7 +383,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"heatmaps: {err}", file=sys.stderr)
             return 1
         grid = args.grid or int(trainer.cfg.get("viz", {}).get("grid", 41))
-        paths = render_goal_figures(trainer, out_dir, trainer.epoch, grid=grid)
+        paths = render_goal_figures(trainer, out_dir, trainer.epoch, grid=grid, frontier=args.frontier)
     if not paths:
         print(
             f"heatmaps: no goal-space figure for {trainer.cfg.env.id} (only mazes, Ant mazes, Fetch)", file=sys.stderr
