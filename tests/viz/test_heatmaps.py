@@ -171,7 +171,11 @@ def test_uniform_curriculum(tmp_path):
     paths = render_goal_figures(trainer, tmp_path / "figs", 7, grid=9)
     assert [p.name for p in paths] == ["goal_space_epoch0007.png"] and paths[0].is_file()
     # the callback's own rendering: <run>/figures, named by the trainer's epoch
-    assert GoalFigures(every=1, grid=9).render(trainer) == [tmp_path / "figures" / "goal_space_epoch0001.png"]
+    figures = tmp_path / "figures"
+    assert GoalFigures(every=1, grid=9).render(trainer) == [
+        figures / "goal_space_epoch0001.png",
+        figures / "frontier_epoch0001.json",
+    ]
 
 
 @pytest.mark.parametrize("curriculum", ["alp_gmm", "riac", "goal_gan", "mega"])
@@ -203,6 +207,11 @@ def test_rendering_does_not_change_training(tmp_path, env):
     assert runs[0] == runs[1]
     assert len(list((tmp_path / "1" / "figures").glob("*.png"))) == 2
     assert not (tmp_path / "0" / "figures").exists()
+    reports = sorted((tmp_path / "1" / "figures").glob("frontier_epoch*.json"))
+    if env.startswith("maze"):  # the frontier measured with every maze figure, from the same maps
+        assert [json.loads(r.read_text())["epoch"] for r in reports] == [1, 2]
+    else:
+        assert not reports
 
 
 # ---------------------------------------------------------------------------- checkpoint command
@@ -349,6 +358,7 @@ def test_ant_rendering_does_not_change_training(tmp_path):
     assert runs[0] == runs[1]
     assert len(list((tmp_path / "1" / "figures").glob("*.png"))) == 2
     assert not (tmp_path / "0" / "figures").exists()
+    assert not list((tmp_path / "1" / "figures").glob("frontier_epoch*.json"))  # mazes only
 
 
 def test_hand_has_no_figure(tmp_path):

@@ -11,8 +11,10 @@ class GoalFigures(Callback):
     """Every ``every`` epochs and after the last one: goal-space figures into ``<run>/figures``.
 
     Each figure also goes to the run's metric sinks (wandb: one ``viz/goal_space`` key, so
-    wandb shows a step slider). Rendering restores every RNG stream it touches, so a run with
-    figures gives the same metrics as one without.
+    wandb shows a step slider). On the mazes each figure comes with ``frontier_epochNNNN.json``
+    (:func:`~vds_torchrl.viz.goal_maps.frontier_report` of the same maps: the Figure 4 claim, measured),
+    which stays in the run folder when its checkpoint does not. Rendering restores every RNG stream
+    it touches, so a run with figures gives the same metrics as one without.
     """
 
     def __init__(self, every: int, grid: int = 41) -> None:
@@ -25,9 +27,10 @@ class GoalFigures(Callback):
     def render(self, trainer) -> list[Path]:
         from vds_torchrl.viz.heatmaps import render_goal_figures
 
-        paths = render_goal_figures(trainer, trainer.run_dir / "figures", trainer.epoch, grid=self.grid)
-        if paths and trainer.logger is not None:
-            trainer.logger.log_image("goal_space", paths[-1], step=trainer.env_steps)
+        paths = render_goal_figures(trainer, trainer.run_dir / "figures", trainer.epoch, grid=self.grid, frontier=True)
+        figures = [path for path in paths if path.suffix == ".png"]
+        if figures and trainer.logger is not None:
+            trainer.logger.log_image("goal_space", figures[-1], step=trainer.env_steps)
         return paths
 
 
