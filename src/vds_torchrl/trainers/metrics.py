@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from vds_torchrl.config import LoggerBackend, WandbMode
-from vds_torchrl.metrics_file import metric_epoch, parse_metric_line, read_metric_rows  # noqa: F401 (re-exported)
+from vds_torchrl.metrics_file import metric_epoch, parse_metric_line
 
 log = logging.getLogger(__name__)
 

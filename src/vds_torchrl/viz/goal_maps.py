@@ -296,6 +296,12 @@ def _near(mask: np.ndarray, steps: int = 1) -> np.ndarray:
     return mask
 
 
+def _solved_split(maps: MazeGoalMaps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(free, solved, unsolved)`` grid masks: free goals the policy reaches, and those it does not."""
+    solved = maps.free & (np.nan_to_num(maps.success) > 0.5)
+    return maps.free, solved, maps.free & ~solved
+
+
 def frontier_mass(maps: MazeGoalMaps) -> tuple[float, float]:
     """``(mass, share)``: the curriculum's probability on the frontier of the solved region, and the
     share of free grid goals that the frontier holds (the mass a uniform curriculum puts there).
@@ -304,9 +310,8 @@ def frontier_mass(maps: MazeGoalMaps) -> tuple[float, float]:
     policy reaches and one it does not (the rim of the solved region, on both sides). ``mass / share``
     above 1 is the paper's Figure 4 claim: VDS samples where the policy is learning.
     """
-    free = maps.free
-    solved = free & (np.nan_to_num(maps.success) > 0.5)
-    frontier = free & _near(solved) & _near(free & ~solved)
+    free, solved, unsolved = _solved_split(maps)
+    frontier = free & _near(solved) & _near(unsolved)
     mass = float(np.nan_to_num(maps.probability)[frontier].sum())
     return mass, float(frontier.sum() / max(1, free.sum()))
 
@@ -318,9 +323,7 @@ def frontier_report(maps: MazeGoalMaps) -> dict[str, float]:
     one), ``just_outside`` (unsolved goals within 2 steps of a solved one): each region's mass divided by its
     share of the free goals; ``solved_share``; ``corr_p_q``: correlation of the distribution with the mean Q.
     """
-    free = maps.free
-    solved = free & (np.nan_to_num(maps.success) > 0.5)
-    unsolved = free & ~solved
+    free, solved, unsolved = _solved_split(maps)
     p = np.nan_to_num(maps.probability)
     regions = {
         "frontier": free & _near(solved) & _near(unsolved),

@@ -278,7 +278,7 @@ def plot_fetch_maps(maps: FetchGoalMaps, path: Path, title: str = "") -> Path:
 
 # ---------------------------------------------------------------------------- entry points
 def render_goal_figures(trainer, out_dir: str | Path, epoch: int, grid: int = 41, frontier: bool = False) -> list[Path]:
-    """Write the goal-space figure of the trainer's current state; returns the PNGs written.
+    """Write the goal-space figure of the trainer's current state; returns the files written.
 
     Mazes: the three panels of :func:`plot_maze_maps` on a ``grid x grid`` lattice. Ant
     mazes: the three top-down panels of :func:`plot_ant_maps`, at most ``min(grid, 15)`` goals
