@@ -62,8 +62,8 @@ UPDATES_PER_CYCLE = 40
 BATCH = 256
 HIDDEN, LAYERS = 256, 3
 TARGET_VS_SB3 = 2.0
-# modes measured: trainer.precision, "+compile" adds trainer.compile=true
-MODES = ("fp32", "bf16", "fp32+compile", "bf16+compile")
+# modes measured: trainer.precision, "+compile" adds trainer.compile=true, "+overlap" trainer.overlap=true
+MODES = ("fp32", "bf16", "fp32+compile", "bf16+compile", "fp32+overlap")
 # other backbones, each with its own preset's settings (SAC: the paper's batch 1000), fp32, same schedule
 ALGOS = ("td3_her", "sac_her")
 TARGET_VS_ROOFLINE = 0.8
@@ -147,6 +147,7 @@ def make_trainer(
         *([f"algo.batch_size={BATCH}"] if algo == "ddpg_her" else []),
         f"trainer.precision={mode.split('+')[0]}",
         f"trainer.compile={'+compile' in mode}",
+        f"trainer.overlap={'+overlap' in mode}",
     ]
     if threads:
         overrides.append(f"trainer.num_threads={threads}")
@@ -170,7 +171,20 @@ def instrument(trainer) -> Timers:
 
 
 def mode_round(trainer, n_cycles: int) -> float:
-    """Env steps per second of one epoch of ``n_cycles`` cycles (cycles only, as ``env_steps_per_s``)."""
+    """Env steps per second of one epoch of ``n_cycles`` cycles (cycles only, as ``env_steps_per_s``).
+
+    ``trainer.overlap``: wall time of ``n_cycles`` cycles plus the wait for the episodes they started,
+    so the round counts ``n_cycles`` collections and update phases, none stepped during an evaluation.
+    """
+    if trainer.cfg.trainer.overlap:
+        from vds_torchrl.trainers.state import EpochProgress
+
+        trainer.collector.wait()
+        t0 = time.perf_counter()
+        for _ in range(n_cycles):
+            trainer.run_cycle(EpochProgress())
+        trainer.collector.wait()
+        return n_cycles * STEPS_PER_CYCLE / (time.perf_counter() - t0)
     trainer.n_cycles = n_cycles
     m = trainer.train(epochs=1)[-1]
     return n_cycles * STEPS_PER_CYCLE / (m["time/collect_s"] + m["time/update_s"] + m["time/curriculum_s"])

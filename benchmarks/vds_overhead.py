@@ -26,7 +26,10 @@
    curriculum time scaled by 10; the full mode runs 15 whole cycles each
    after a warm-up round).
 
-    python benchmarks/vds_overhead.py [--quick] [--threads N] [--out PATH]
+   ``--precision``, ``--compile`` and ``--overlap`` set the trainers' mode (``trainer.overlap``:
+   cycles timed in a row plus the wait for the episodes in flight, the evaluation apart).
+
+    python benchmarks/vds_overhead.py [--quick] [--threads N] [--out PATH] [--overlap]
 
 Runs on one torch thread by default (the paper trains on 1 CPU); ``--threads 0`` keeps
 torch's default.
@@ -189,6 +192,7 @@ def make_trainer(
     extra: list[str],
     precision: str = "fp32",
     compile: bool = False,
+    overlap: bool = False,
 ):
     from vds_torchrl.trainers import Trainer
 
@@ -196,6 +200,7 @@ def make_trainer(
         *extra,
         f"trainer.precision={precision}",
         f"trainer.compile={compile}",
+        f"trainer.overlap={overlap}",
         "device=cpu",
         "seed=0",
         f"trainer.n_cycles={n_cycles}",
@@ -209,6 +214,29 @@ def make_trainer(
     return Trainer(compose_cfg(curriculum, overrides), run_dir, callbacks=[])  # the loop alone, no checkpoints
 
 
+def overlapped_epoch(trainer, n_cycles: int) -> dict[str, float]:
+    """``n_cycles`` cycles of a ``trainer.overlap`` run and one evaluation, as an epoch's ``time/*`` metrics.
+
+    Timed as cycles in a row plus the wait for the episodes the last one started, with the evaluation
+    apart: through ``train()`` the worker would step one cycle's episodes during the evaluation, which
+    the cycle sum would not count.
+    """
+    from vds_torchrl.trainers.state import EpochProgress
+
+    trainer.collector.wait()
+    progress = EpochProgress()
+    for _ in range(n_cycles):
+        trainer.run_cycle(progress)
+    t0 = time.perf_counter()
+    trainer.collector.wait()
+    t1 = time.perf_counter()
+    trainer.evaluate()
+    metrics = dict(progress.times)
+    metrics["time/collect_s"] += t1 - t0
+    metrics["time/eval_s"] = time.perf_counter() - t1
+    return metrics
+
+
 def bench_epochs(
     rounds: int,
     n_cycles: int,
@@ -217,6 +245,7 @@ def bench_epochs(
     warmup: bool = True,
     precision: str = "fp32",
     compile: bool = False,
+    overlap: bool = False,
 ) -> dict:
     """Interleaved cycles of the three curricula; ``paper_update_scale > 1`` runs the paper preset with
     ``1 / scale`` of its ensemble updates and multiplies its curriculum time back (each update costs the
@@ -229,7 +258,7 @@ def bench_epochs(
         scale["paper"] = paper_update_scale
     with tempfile.TemporaryDirectory() as tmp:
         trainers = {
-            k: make_trainer(c, os.path.join(tmp, k), n_cycles, threads, extra[k], precision, compile)
+            k: make_trainer(c, os.path.join(tmp, k), n_cycles, threads, extra[k], precision, compile, overlap)
             for k, c in names.items()
         }
         for t in trainers.values() if warmup else ():  # warm-up round (first-call costs, buffer fill)
@@ -241,7 +270,7 @@ def bench_epochs(
         }
         for _ in range(rounds):
             for k, t in trainers.items():
-                m = t.train(epochs=1)[-1]
+                m = overlapped_epoch(t, n_cycles) if overlap else t.train(epochs=1)[-1]
                 m["time/curriculum_s"] *= scale[k]
                 c = m["time/collect_s"] + m["time/update_s"] + m["time/curriculum_s"]
                 cycle_s[k].append(c / n_cycles)
@@ -249,8 +278,7 @@ def bench_epochs(
                 for p in parts[k]:
                     parts[k][p].append(m[f"time/{p}_s"] / n_cycles)
         for t in trainers.values():
-            t.train_env.close()
-            t.eval_env.close()
+            t.close()
     # evaluation is the same for every curriculum (uniform goals, no ensemble): one pooled estimate
     eval_one = statistics.median([v for vs in eval_s.values() for v in vs])
     epoch = {k: N_CYCLES_EPOCH * statistics.median(v) + N_TEST_ROLLOUTS * eval_one for k, v in cycle_s.items()}
@@ -273,6 +301,7 @@ def main() -> None:
         "--precision", default="fp32", choices=["fp32", "bf16"], help="trainer.precision of the epoch ratios"
     )
     parser.add_argument("--compile", action="store_true", help="trainer.compile=true for the epoch ratios")
+    parser.add_argument("--overlap", action="store_true", help="trainer.overlap=true for the epoch ratios")
     args = parser.parse_args()
     set_threads(args.threads)
     load_start = os.getloadavg()[0]
@@ -293,6 +322,7 @@ def main() -> None:
         warmup=not args.quick,
         precision=args.precision,
         compile=args.compile,
+        overlap=args.overlap,
     )
     print(
         f"epoch time vs uniform: paper preset x{epochs['epoch_time_ratio_paper']:.2f}, "
@@ -314,6 +344,7 @@ def main() -> None:
         "quick": args.quick,
         "precision": args.precision,  # of the epoch ratios; the proposal latency above is fp32
         "compile": args.compile,  # trainer.compile of the epoch ratios
+        "overlap": args.overlap,  # trainer.overlap of the epoch ratios
         "env": ENV_ID,
         "num_envs": NUM_ENVS,
         "n_candidates": N_CANDIDATES,

@@ -27,6 +27,7 @@ HER_TESTS = "tests/replay/test_her.py"
 EXPLORATION_TESTS = "tests/modules/test_exploration.py"
 ANT_TESTS = "tests/envs/test_ant_maze.py"
 ROBOTICS_TESTS = "tests/envs/test_robotics_env.py"
+OVERLAP_TESTS = "tests/trainers/test_overlap.py"
 
 
 def replace_in_method(cls, name: str, edits: list[tuple[str, str]]) -> None:
@@ -145,9 +146,33 @@ def ant_lean_step_reward_zero_one() -> None:
     replace_in_method(AntMazeGoalEnv, "_step_simulator", [("float(success) - 1.0, success", "float(success), success")])
 
 
+def overlap_checkpoint_drops_episodes_in_flight() -> None:
+    """A checkpoint of an overlap run forgets the episodes the worker stepped for the next cycle."""
+    from vds_torchrl.trainers.overlap import OverlappedCollector
+
+    replace_in_method(
+        OverlappedCollector,
+        "state_dict",
+        [("None if self._ready is None else self._ready.cpu().to_dict()", "None")],
+    )
+
+
+def overlap_worker_keeps_the_parent_end() -> None:
+    """The forked collector process keeps its copy of the main process's pipe end (never sees it exit)."""
+    import vds_torchrl.trainers.overlap as overlap
+
+    source = textwrap.dedent(inspect.getsource(overlap._worker_main))
+    old = "    parent_end.close()"
+    if source.count(old) != 1:
+        raise RuntimeError("mutant does not apply: parent_end.close() not found once in _worker_main")
+    namespace: dict = {}
+    exec(compile(source.replace(old, "    pass"), "<mutant of _worker_main>", "exec"), vars(overlap), namespace)
+    overlap._worker_main = namespace["_worker_main"]
+
+
 # name -> (patch, test files run against it); "none" is the unmutated code, which must pass
 MUTANTS = {
-    "none": (lambda: None, [HER_TESTS, EXPLORATION_TESTS, ANT_TESTS, ROBOTICS_TESTS]),
+    "none": (lambda: None, [HER_TESTS, EXPLORATION_TESTS, ANT_TESTS, ROBOTICS_TESTS, OVERLAP_TESTS]),
     "future-offset-rand**3": (future_offset_cubed, [HER_TESTS]),
     "reward-from-ag_t": (reward_from_ag_t, [HER_TESTS]),
     "exploration-swapped-in-forward": (exploration_swapped_in_forward, [EXPLORATION_TESTS]),
@@ -160,6 +185,8 @@ MUTANTS = {
         [ROBOTICS_TESTS + "::test_run_seeds_never_share_an_env_stream"],  # in-process: workers hang patched
     ),
     "ant-lean-step-reward-0-1": (ant_lean_step_reward_zero_one, [ANT_TESTS]),
+    "overlap-checkpoint-drops-episodes-in-flight": (overlap_checkpoint_drops_episodes_in_flight, [OVERLAP_TESTS]),
+    "overlap-worker-keeps-the-parent-end": (overlap_worker_keeps_the_parent_end, [OVERLAP_TESTS]),
     "env-goal-cache-kept-over-reset": (
         env_goal_cache_kept_over_reset,
         [ROBOTICS_TESTS + "::test_a_goal_injected_again_after_a_reset_reaches_the_simulator"],

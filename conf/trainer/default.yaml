@@ -11,3 +11,4 @@ checkpoint_every: 1  # epochs between checkpoints (0: only at the end)
 precision: fp32  # fp32 | bf16 | auto: bf16 autocast of the networks (weights, optimizer, normaliser, losses stay fp32)
 compile: false  # torch.compile the agent's and the VDS ensemble's loss forwards (CUDA: CUDA graphs); eager if compiling fails
 num_threads: null  # torch intra-op threads; null: torch's default
+overlap: false  # true: a collector process steps the next cycle's episodes while this cycle updates (policy lag of one cycle)

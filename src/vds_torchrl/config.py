@@ -227,6 +227,7 @@ class TrainerConfig:
     precision: Precision = Precision.fp32  # fp32 | bf16 | auto (mixed precision of the networks)
     compile: bool = False  # torch.compile the loss forwards (agent and VDS ensemble); eager if compiling fails
     num_threads: int | None = None  # torch intra-op threads; None: torch's default
+    overlap: bool = False  # step the next cycle's episodes in a collector process during the updates (policy lag 1)
 
 
 @dataclass

@@ -156,6 +156,10 @@ def _above_key(other: str) -> Check:
     )
 
 
+def _NO_NESTED_WORKERS(key: str, cfg: DictConfig) -> str:  # noqa: N802 - a Check's rule, named as a constant
+    return f"{key}=false with trainer.overlap=true (its collector process steps the envs), or trainer.overlap=false"
+
+
 #: every numeric and registry-choice field of the schemas, in the order a config is read
 RULES: tuple[Rule, ...] = (
     Rule("seed", at_least(0), "gymnasium seeds are non-negative"),
@@ -246,6 +250,7 @@ RULES: tuple[Rule, ...] = (
     Rule("trainer.n_test_rollouts", at_least(1), "default: 10"),
     Rule("trainer.checkpoint_every", at_least(0), "0: only at the end; default: 1"),
     Rule("trainer.num_threads", optional(at_least(1)), "null: torch's default"),
+    Rule("env.workers", Check(lambda v, cfg: not (v and cfg.trainer.overlap), _NO_NESTED_WORKERS), "default: false"),
     Rule("viz.every", at_least(0), "0: off"),
     Rule("viz.grid", at_least(2), "default: 41"),
 )

@@ -45,6 +45,19 @@ def train_to_checkpoint(compose, tmp_path: Path, overrides: list[str]) -> list[d
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_fetch_reach_learns_with_overlap(fetch_reach_default_run, seed):
+    """``trainer.overlap=true`` (policy lag of one cycle): the default FetchReach run still ends >= 0.9
+    on 100 goals for every seed, as the fp32 runs of ``test_fetch_reach_learns`` do.
+
+    Measured 2026-12-22 (AVX2 machine, 1 thread, beside two training runs): see docs/results/speed/README.md.
+    """
+    success, history = fetch_reach_default_run([f"seed={seed}", "trainer.overlap=true"])
+    print(f"overlap seed {seed}: per epoch {[round(h['eval/success_rate'], 2) for h in history]}, final {success:.2f}")
+    assert success >= 0.9, (success, [h["eval/success_rate"] for h in history])
+
+
+@pytest.mark.slow
 def test_fetch_push_her_reaches_half_success_by_250k_steps(compose, tmp_path):
     """HER, Baselines schedule, 2 envs: the final policy meets >= 0.5 of 500 goals at 250k env steps.
 

@@ -109,9 +109,12 @@ class EpisodeCollector:
             auto_register_policy_transforms=False,  # the policy is stateless: no InitTracker or recurrent state
         )
 
+    def start_next(self, random_active: bool = False) -> None:
+        """Nothing: the next episodes start when :meth:`collect` is called (no overlap)."""
+
     @torch.no_grad()
-    def collect(self) -> TensorDictBase:
-        """The next batch of whole episodes, ``[num_envs, T]``."""
+    def collect(self, random_active: bool = False) -> TensorDictBase:
+        """The next batch of whole episodes, ``[num_envs, T]`` (``random_active``: set on the policy by the trainer)."""
         with self._deferring():
             if self._collector is None:
                 self._collector = self._build()
@@ -119,6 +122,12 @@ class EpisodeCollector:
                 self._collector.reset_at_each_iter = True  # from now on, each batch starts with a reset
                 return batch
             return self._collector.next()
+
+    def state_dict(self) -> dict:
+        return {}  # nothing in flight between cycles
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
 
     def shutdown(self) -> None:
         if self._collector is not None:

@@ -63,12 +63,23 @@ class Trainer:
         self.agent, self.replay, self.curriculum = c.agent, c.replay, c.curriculum
         self.T = self.base_env.max_episode_steps
         self.n_epochs, self.n_cycles = int(cfg.trainer.n_epochs), int(cfg.trainer.n_cycles)
+        process = None
+        if cfg.trainer.overlap:  # the envs step in a collector process; the curriculum wraps its proxy here
+            from vds_torchrl.trainers.overlap import CollectorProcess, RemoteGoalEnv
+
+            process = CollectorProcess(cfg, keys, self.device)
+            self.base_env = RemoteGoalEnv(self.base_env, process)
         self.train_env = self.curriculum.wrap_env(self.base_env)
         policy, self.random_phase = self.agent.explore_policy, None
         if cfg.algo.random_steps > 0:  # mrl's initial random actions, after the agent's exploration
             self.random_phase = RandomActionPhase(GoalEnvDims.from_env(self.base_env, keys).max_action, keys)
             policy = TensorDictSequential(policy, self.random_phase)
-        self.collector = EpisodeCollector(self.train_env, policy, self.T)
+        if process is None:
+            self.collector = EpisodeCollector(self.train_env, policy, self.T)
+        else:
+            from vds_torchrl.trainers.overlap import OverlappedCollector
+
+            self.collector = OverlappedCollector(self.train_env, process, self.agent.explore_policy, self.T)
         self.callbacks = list(default_callbacks(cfg) if callbacks is None else callbacks)
         self.epoch, self.env_steps = 0, 0
         self.progress = EpochProgress()
@@ -77,11 +88,20 @@ class Trainer:
         self._t_epoch: float | None = None
 
     # ------------------------------------------------------------------ one cycle
-    def collect(self) -> TensorDictBase:
-        """One episode per training env with exploration; returns the ``[B, T]`` rollout."""
+    def _random_actions(self) -> bool:
+        """Whether the episodes starting now take uniformly random actions (``algo.random_steps``)."""
+        active = self.env_steps < self.cfg.algo.random_steps
         if self.random_phase is not None:
-            self.random_phase.active = self.env_steps < self.cfg.algo.random_steps
-        rollout = self.collector.collect()
+            self.random_phase.active = active
+        return active
+
+    def collect(self) -> TensorDictBase:
+        """One episode per training env with exploration; returns the ``[B, T]`` rollout.
+
+        With ``trainer.overlap`` these are the episodes the collector process stepped during the
+        previous cycle (this waits for the rest of them); :meth:`run_cycle` starts the next ones.
+        """
+        rollout = self.collector.collect(self._random_actions())
         self.env_steps += rollout.numel()
         return rollout
 
@@ -106,6 +126,7 @@ class Trainer:
         rollout = self.collect()  # the collector runs without gradients
         progress.train_success.append(rollout.get(("next", self.keys.is_success))[:, -1].double().mean().item())
         self.curriculum.observe(rollout)  # teachers learn from the finished episodes
+        self.collector.start_next(self._random_actions())  # overlap: the next episodes step during the updates
         self.store(rollout)
         t1 = time.perf_counter()
         losses = self.update()
@@ -232,7 +253,8 @@ class Trainer:
         log.info("resumed %s at epoch %d, cycle %d", path, self.epoch, self.progress.cycle)
 
     def close(self) -> None:
-        """Shut the collector and the envs down (worker processes of ``env.workers=true`` included)."""
+        """Shut the collector and the envs down (worker processes of ``env.workers=true`` and
+        ``trainer.overlap=true`` included)."""
         self.collector.shutdown()
         for env in (self.base_env, self.eval_env):  # TransformedEnv.close would not reach the base env
             env.close(raise_if_closed=False)

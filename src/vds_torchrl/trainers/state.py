@@ -56,6 +56,8 @@ def run_state(trainer) -> dict:
         **trainer.agent.state_dict(),  # networks, targets, normaliser, optimisers
         "replay": trainer.replay.episodes_state(),
         "curriculum": trainer.curriculum.state_dict(),
+        # before the random streams: with trainer.overlap this waits for the episodes in flight
+        "collector": trainer.collector.state_dict(),
         "rng": {
             "global": rng_state(),
             "train_env": trainer.base_env.rng_state(),
@@ -73,6 +75,7 @@ def load_run_state(trainer, state: dict) -> None:
         trainer.epoch, trainer.env_steps = int(state["epoch"]), int(state["env_steps"])
         trainer.progress = EpochProgress.from_state(state["progress"])
         trainer.wandb_run_id = state.get("wandb_run_id")
+        trainer.collector.load_state_dict(state.get("collector", {}))
         set_rng_state(state["rng"]["global"])
         trainer.base_env.set_rng_state(state["rng"]["train_env"])
         trainer.eval_env.set_rng_state(state["rng"]["eval_env"])
