@@ -463,10 +463,23 @@ def main() -> None:
     trainer = make_trainer(run_dir, n_cycles=2 if args.quick else 3, device=args.device, threads=args.threads)
     trainer.train(epochs=1)[-1]  # warm-up: fills the buffer past one batch, first updates
     # the other modes: the same loop with trainer.precision=<p> (and trainer.compile=true), timed in the same rounds
+    # bf16 modes only where bf16 is fast: elsewhere torch emulates it, 10-20x slower (the issue: modes "supported on
+    # the machine"); they are listed under modes_skipped
+    from vds_torchrl.modules.precision import bf16_is_fast
+
+    skipped = (
+        {}
+        if bf16_is_fast(torch.device(args.device))
+        else {
+            name: f"no AMX/AVX512-BF16 ({torch.backends.cpu.get_cpu_capability()}): bf16 is emulated"
+            for name in MODES
+            if name.startswith("bf16")
+        }
+    )
     modes = {
         name: make_trainer(tempfile.mkdtemp(prefix=f"vds_throughput_{name}_"), 2, args.device, args.threads, 0, name)
         for name in MODES
-        if name != "fp32"
+        if name != "fp32" and name not in skipped
     }
     backbones = {
         name: make_trainer(tempfile.mkdtemp(prefix=f"vds_throughput_{name}_"), 2, args.device, args.threads, algo=name)
@@ -607,7 +620,12 @@ def main() -> None:
     result: dict[str, object] = {"env_id": ENV_ID, "quick": args.quick, "clock": "wall"}
     # FLOP roofline per precision: the update's matrix FLOPs at the large-GEMM rate measured here
     flops = update_flops(*dims[:3])
-    gemm = {"fp32": gemm_flops_per_s(torch.float32, args.device), "bf16": gemm_flops_per_s(torch.bfloat16, args.device)}
+    # emulated bf16 (no AMX/AVX512-BF16) runs a 2048^3 product for minutes: a 512^3 one gives its rate
+    bf16_size = {"n": 512, "reps": 3} if skipped else {}
+    gemm = {
+        "fp32": gemm_flops_per_s(torch.float32, args.device),
+        "bf16": gemm_flops_per_s(torch.bfloat16, args.device, **bf16_size),
+    }
     t_env_med = med["t_env_ms"] / 1e3
     result["update_gflop"] = flops / 1e9
     result["gemm_gflops_per_s"] = {k: v / 1e9 for k, v in gemm.items()}
@@ -617,6 +635,12 @@ def main() -> None:
     # one entry per mode (the same loop, trainer.precision/compile), medians over the same rounds
     result["modes"] = {"fp32": med["env_steps_per_s"], **{n: med[f"{n}_env_steps_per_s"] for n in modes}}
     result["mode"] = max(result["modes"], key=result["modes"].get)  # the fastest (learning parity: see README)
+    result["modes_skipped"] = skipped
+    # the fastest mode against the FLOP roofline of its precision (with overlap the serial roofline is no bound)
+    fastest_precision = "bf16" if result["mode"].startswith("bf16") else "fp32"
+    result["ratio_mode_vs_flop_roofline"] = result["modes"][result["mode"]] / flop_roofline(
+        t_env_med, flops, gemm[fastest_precision]
+    )
     for name in backbones:  # sac_her_env_steps_per_s, td3_her_env_steps_per_s beside DDPG's env_steps_per_s
         result[f"{name}_env_steps_per_s"] = med[f"{name}_env_steps_per_s"]
         result[f"ratio_{name}_vs_ddpg"] = statistics.median(paired(f"{name}_env_steps_per_s", "env_steps_per_s"))
