@@ -183,3 +183,41 @@ def test_the_collector_process_exits_when_training_is_killed(tmp_path):
         time.sleep(0.2)
     os.kill(worker, signal.SIGKILL)
     raise AssertionError(f"collector process {worker} outlived the killed training process")
+
+
+def test_an_unclosed_trainer_does_not_hang_the_exit(tmp_path):
+    """A run that fails before ``close()`` (e.g. a refused checkpoint: ``sys.exit``) exits at once.
+
+    multiprocessing's exit handler would wait forever on a worker that ignores SIGTERM.
+    """
+    import subprocess
+    import sys
+
+    script = (
+        "from vds_torchrl.config import compose_config\n"
+        "from vds_torchrl.trainers import Trainer\n"
+        "if __name__ == '__main__':\n"
+        "    cfg = compose_config(['debug=smoke', 'env=maze_a', 'logger=none', 'trainer.overlap=true'])\n"
+        f"    t = Trainer(cfg, {str(tmp_path)!r}, callbacks=[])\n"
+        "    t.collect()\n"
+        "    raise SystemExit(3)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 3, out.stderr[-2000:]
+
+
+def test_random_actions_of_the_first_steps_reach_the_worker(compose, tiny, tmp_path):
+    """``algo.random_steps``: the worker's episodes take uniform random actions exactly while the trainer says so."""
+    overrides = [*tiny, *NO_NOISE, "env=maze_a", "trainer.n_cycles=3", "algo.random_steps=100"]
+    t = _trainer(compose, overrides, tmp_path)
+    recorder = Recorder(t)
+    t.callbacks = [recorder]
+    t.train()
+    assert t.cfg.env.num_envs * t.T == 100  # so cycle 0 alone is random
+    policy = t.agent.explore_policy
+    for c, weights in ((0, recorder.weights[0]), (1, recorder.weights[0]), (2, recorder.weights[1])):
+        rollout = recorder.rollouts[c]
+        policy.load_state_dict(weights)
+        acted = policy(rollout.select("observation", "desired_goal").clone()).get("action")
+        assert torch.allclose(rollout.get("action"), acted, atol=1e-6) == (c > 0), c
+    t.close()

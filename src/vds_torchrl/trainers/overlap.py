@@ -25,9 +25,11 @@ the goals from the main process's state, so this worker takes the initial states
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing
 import signal
 import traceback
+import weakref
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -42,8 +44,19 @@ WORKER_SEED_OFFSET = 7_777_777
 _DIED = "the collector process of trainer.overlap=true died; rerun with trainer.overlap=false to see why"
 
 
+#: seconds the worker may take to build its envs and policy before the trainer gives up
+START_TIMEOUT_S = 300
+
+
 class CollectorProcessError(RuntimeError):
     """The collector process failed or died; the message says what it reported."""
+
+
+def _close_at_exit(ref: weakref.ref) -> None:
+    """Runs before multiprocessing's own exit handler, which would wait forever on a worker that ignores SIGTERM."""
+    process = ref()
+    if process is not None:
+        process.close(timeout=2)
 
 
 def _build_worker(cfg, keys: GoalKeys):
@@ -139,6 +152,10 @@ class CollectorProcess:
         child.close()
         self._in_flight = 0
         self.before_call = None  # set by the collector: receives the episodes in flight before another request
+        atexit.register(_close_at_exit, weakref.ref(self))  # an unclosed trainer must not hang the interpreter's exit
+        if not self._conn.poll(START_TIMEOUT_S):
+            self.close(timeout=2)
+            raise CollectorProcessError(f"the collector process did not start within {START_TIMEOUT_S} s")
         self._answer()  # the worker built its envs and policy
 
     def request(self, command: str, *args) -> None:
@@ -171,17 +188,21 @@ class CollectorProcess:
         self.request(command, *args)
         return self.answer()
 
-    def close(self) -> None:
+    def close(self, timeout: float = 10) -> None:
+        """Stop the worker (idempotent): it finishes what it is doing, then exits; killed after ``timeout`` s."""
+        if self._conn.closed:
+            return
         if self._process.is_alive():
             try:
-                while self._in_flight:  # let the worker finish what it was doing before it reads `close`
+                while self._in_flight and self._conn.poll(timeout):  # the worker finishes its request first
                     self.answer()
                 self._conn.send(("close", ()))
             except (CollectorProcessError, OSError):
                 pass
-            self._process.join(timeout=10)
+            self._process.join(timeout=timeout)
         if self._process.is_alive():
             self._process.kill()
+            self._process.join(timeout=timeout)
         self._conn.close()
 
 
@@ -250,7 +271,8 @@ class OverlappedCollector:
         self.episode_length = int(episode_length)
         self._ready: TensorDictBase | None = None  # received, not yet returned (checkpoints hold it)
         self._in_flight = False
-        process.before_call = self.wait
+        ref = weakref.ref(self)  # no reference cycle: an unclosed trainer is collected and its worker closed
+        process.before_call = lambda: ref() is not None and ref().wait()
 
     def start_next(self, random_active: bool = False) -> None:
         """Choose the next episodes' goals now and have the worker step them with the current weights."""
@@ -264,8 +286,10 @@ class OverlappedCollector:
 
     def _receive(self) -> TensorDictBase:
         if self._ready is None:
-            self._ready = self.process.answer().to(self.env.device)
-            self._in_flight = False
+            try:
+                self._ready = self.process.answer().to(self.env.device)
+            finally:  # also after a worker error: nothing is in flight any more
+                self._in_flight = False
         return self._ready
 
     def wait(self) -> None:
