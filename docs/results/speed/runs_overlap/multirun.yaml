@@ -115,7 +115,7 @@ hydra:
     task:
     - env=maze_a
     - curriculum=vds_light
-    - seed=0,1,2
+    - seed=2
     - trainer.n_epochs=30
     - trainer.overlap=true
     - logger=csv
@@ -123,7 +123,7 @@ hydra:
   job:
     name: cli
     chdir: false
-    override_dirname: curriculum=vds_light,env=maze_a,logger=csv,seed=0,1,2,trainer.n_epochs=30,trainer.overlap=true,trainer.progress_bar=false
+    override_dirname: curriculum=vds_light,env=maze_a,logger=csv,seed=2,trainer.n_epochs=30,trainer.overlap=true,trainer.progress_bar=false
     id: ???
     num: ???
     config_name: config
@@ -267,6 +267,6 @@ trainer:
 viz:
   every: 0
   grid: 41
-seed: 0
+seed: 2
 device: auto
 resume: null
