@@ -30,20 +30,28 @@ ROBOTICS_TESTS = "tests/envs/test_robotics_env.py"
 OVERLAP_TESTS = "tests/trainers/test_overlap.py"
 
 
+def _recompiled(func, label: str, edits: list[tuple[str, str]]):
+    """``func`` recompiled from its source with each ``old`` replaced by ``new`` (each must occur once)."""
+    source = textwrap.dedent(inspect.getsource(func))
+    for old, new in edits:
+        if source.count(old) != 1:
+            raise RuntimeError(f"mutant does not apply: {old!r} occurs {source.count(old)} times in {label}")
+        source = source.replace(old, new)
+    namespace: dict = {}
+    exec(compile(source, f"<mutant of {label}>", "exec"), func.__globals__, namespace)
+    return namespace[func.__name__]
+
+
 def replace_in_method(cls, name: str, edits: list[tuple[str, str]]) -> None:
     """Recompile ``cls.name`` from its source with each ``old`` replaced by ``new`` (each must occur once)."""
     attr = inspect.getattr_static(cls, name)
     func = attr.__func__ if isinstance(attr, classmethod | staticmethod) else attr
-    source = textwrap.dedent(inspect.getsource(func))
-    for old, new in edits:
-        if source.count(old) != 1:
-            raise RuntimeError(
-                f"mutant does not apply: {old!r} occurs {source.count(old)} times in {cls.__name__}.{name}"
-            )
-        source = source.replace(old, new)
-    namespace: dict = {}
-    exec(compile(source, f"<mutant of {cls.__name__}.{name}>", "exec"), func.__globals__, namespace)
-    setattr(cls, name, namespace[name])
+    setattr(cls, name, _recompiled(func, f"{cls.__name__}.{name}", edits))
+
+
+def replace_in_function(module, name: str, edits: list[tuple[str, str]]) -> None:
+    """The same for the module-level function ``module.name`` (callers look it up at call time)."""
+    setattr(module, name, _recompiled(getattr(module, name), f"{module.__name__}.{name}", edits))
 
 
 def future_offset_cubed() -> None:
@@ -161,13 +169,7 @@ def overlap_worker_keeps_the_parent_end() -> None:
     """The forked collector process keeps its copy of the main process's pipe end (never sees it exit)."""
     import vds_torchrl.trainers.overlap as overlap
 
-    source = textwrap.dedent(inspect.getsource(overlap._worker_main))
-    old = "    parent_end.close()"
-    if source.count(old) != 1:
-        raise RuntimeError("mutant does not apply: parent_end.close() not found once in _worker_main")
-    namespace: dict = {}
-    exec(compile(source.replace(old, "    pass"), "<mutant of _worker_main>", "exec"), vars(overlap), namespace)
-    overlap._worker_main = namespace["_worker_main"]
+    replace_in_function(overlap, "_worker_main", [("    parent_end.close()", "    pass")])
 
 
 # name -> (patch, test files run against it); "none" is the unmutated code, which must pass

@@ -27,7 +27,7 @@ class Recorder(Callback):
     """The stored episodes of every cycle and the explore policy's weights at the end of every cycle."""
 
     def __init__(self, trainer: Trainer) -> None:
-        self.rollouts, self.weights = [], [self._weights(trainer)]
+        self.rollouts, self.weights = [], [_policy_weights(trainer)]
         store = trainer.store
 
         def recording_store(rollout):
@@ -36,20 +36,32 @@ class Recorder(Callback):
 
         trainer.store = recording_store
 
-    @staticmethod
-    def _weights(trainer):
-        return {k: v.clone() for k, v in trainer.agent.explore_policy.state_dict().items()}
-
     def on_cycle_end(self, trainer) -> None:
-        self.weights.append(self._weights(trainer))
+        self.weights.append(_policy_weights(trainer))
 
 
 def _trainer(compose, overrides, run_dir, overlap: bool = True) -> Trainer:
     return Trainer(compose([*overrides, "logger=none", f"trainer.overlap={overlap}"]), run_dir, callbacks=[])
 
 
-def _final_state(trainer: Trainer) -> dict:
+def _policy_weights(trainer: Trainer) -> dict:
     return {k: v.clone() for k, v in trainer.agent.explore_policy.state_dict().items()}
+
+
+def _recorded_run(compose, overrides, run_dir) -> tuple[Trainer, Recorder]:
+    """An overlap run trained to its end with a :class:`Recorder` as its only callback."""
+    t = _trainer(compose, overrides, run_dir)
+    recorder = Recorder(t)
+    t.callbacks = [recorder]
+    t.train()
+    return t, recorder
+
+
+def _actions(trainer: Trainer, weights: dict, rollout) -> torch.Tensor:
+    """What the explore policy with ``weights`` does on ``rollout``'s observations (no noise: deterministic)."""
+    policy = trainer.agent.explore_policy
+    policy.load_state_dict(weights)
+    return policy(rollout.select("observation", "desired_goal").clone()).get("action")
 
 
 def test_first_episodes_equal_the_sequential_collectors(compose, tiny, tmp_path):
@@ -70,22 +82,11 @@ def test_first_episodes_equal_the_sequential_collectors(compose, tiny, tmp_path)
 def test_episodes_act_with_the_weights_of_two_cycles_before(compose, tiny, tmp_path):
     """Cycle c (0-based) is stepped during cycle c - 1's updates with the weights of the end of cycle c - 2."""
     overrides = [*tiny, *NO_NOISE, "env=fetch_reach", "trainer.n_cycles=4", "algo.lr_actor=0.05"]
-    t = _trainer(compose, overrides, tmp_path)
-    recorder = Recorder(t)
-    t.callbacks = [recorder]
-    t.train()
-    policy = t.agent.explore_policy
+    t, recorder = _recorded_run(compose, overrides, tmp_path)
     for c in range(2, 4):
-        rollout = recorder.rollouts[c]
-        observed = rollout.select("observation", "desired_goal", "achieved_goal").clone()
-
-        def actions(weights, observed=observed):
-            policy.load_state_dict(weights)
-            return policy(observed.clone()).get("action")
-
-        acted = rollout.get("action")
-        assert torch.allclose(acted, actions(recorder.weights[c - 1]), atol=1e-6)  # weights after cycle c - 2
-        assert not torch.allclose(acted, actions(recorder.weights[c]), atol=1e-3)  # not those after c - 1
+        rollout, acted = recorder.rollouts[c], recorder.rollouts[c].get("action")
+        assert torch.allclose(acted, _actions(t, recorder.weights[c - 1], rollout), atol=1e-6)  # after cycle c - 2
+        assert not torch.allclose(acted, _actions(t, recorder.weights[c], rollout), atol=1e-3)  # not after c - 1
     t.close()
 
 
@@ -97,7 +98,7 @@ def test_same_seed_same_run_and_resume_with_episodes_in_flight(compose, tiny, tm
     for name in ("a", "b"):
         t = _trainer(compose, overrides, tmp_path / name)
         history = t.train()
-        finals.append((_final_state(t), [m["eval/success_rate"] for m in history], t.curriculum.state_dict()))
+        finals.append((_policy_weights(t), [m["eval/success_rate"] for m in history], t.curriculum.state_dict()))
         t.close()
     first = _trainer(compose, overrides, tmp_path / "c")
     first.train(epochs=1)
@@ -107,7 +108,7 @@ def test_same_seed_same_run_and_resume_with_episodes_in_flight(compose, tiny, tm
     second = _trainer(compose, overrides, tmp_path / "c")
     second.resume_from(path)
     second.train()
-    resumed = _final_state(second)
+    resumed = _policy_weights(second)
     second.close()
     for reference in (finals[1][0], resumed):
         assert reference.keys() == finals[0][0].keys()
@@ -209,15 +210,9 @@ def test_an_unclosed_trainer_does_not_hang_the_exit(tmp_path):
 def test_random_actions_of_the_first_steps_reach_the_worker(compose, tiny, tmp_path):
     """``algo.random_steps``: the worker's episodes take uniform random actions exactly while the trainer says so."""
     overrides = [*tiny, *NO_NOISE, "env=maze_a", "trainer.n_cycles=3", "algo.random_steps=100"]
-    t = _trainer(compose, overrides, tmp_path)
-    recorder = Recorder(t)
-    t.callbacks = [recorder]
-    t.train()
+    t, recorder = _recorded_run(compose, overrides, tmp_path)
     assert t.cfg.env.num_envs * t.T == 100  # so cycle 0 alone is random
-    policy = t.agent.explore_policy
     for c, weights in ((0, recorder.weights[0]), (1, recorder.weights[0]), (2, recorder.weights[1])):
         rollout = recorder.rollouts[c]
-        policy.load_state_dict(weights)
-        acted = policy(rollout.select("observation", "desired_goal").clone()).get("action")
-        assert torch.allclose(rollout.get("action"), acted, atol=1e-6) == (c > 0), c
+        assert torch.allclose(rollout.get("action"), _actions(t, weights, rollout), atol=1e-6) == (c > 0), c
     t.close()

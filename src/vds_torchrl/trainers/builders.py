@@ -123,6 +123,21 @@ def make_replay(
     )
 
 
+def make_exploring_policy(cfg: DictConfig, agent, env: EnvBase, keys: GoalKeys = DEFAULT_KEYS):
+    """The agent's exploring policy, followed by mrl's initial random actions when ``algo.random_steps > 0``.
+
+    Returns ``(policy, random_phase)``; ``random_phase`` is None without random steps (the trainer switches it).
+    """
+    if cfg.algo.random_steps <= 0:
+        return agent.explore_policy, None
+    from tensordict.nn import TensorDictSequential
+
+    from vds_torchrl.modules.exploration import RandomActionPhase
+
+    random_phase = RandomActionPhase(GoalEnvDims.from_env(env, keys).max_action, keys)
+    return TensorDictSequential(agent.explore_policy, random_phase), random_phase
+
+
 def make_curriculum(cfg: DictConfig, **components) -> Curriculum:
     """The ``curriculum.method`` entry of the curriculum registry, labelled ``curriculum.name``.
 

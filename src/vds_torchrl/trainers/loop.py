@@ -22,13 +22,10 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictSequential
 
-from vds_torchrl.envs.specs import GoalEnvDims
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
-from vds_torchrl.modules.exploration import RandomActionPhase
 from vds_torchrl.replay.her import rollout_to_episodes
-from vds_torchrl.trainers.builders import build_components
+from vds_torchrl.trainers.builders import build_components, make_exploring_policy
 from vds_torchrl.trainers.callbacks import Callback, default_callbacks
 from vds_torchrl.trainers.checkpoint import FILENAME, load_checkpoint, resolve_checkpoint, save_atomic
 from vds_torchrl.trainers.collector import EpisodeCollector
@@ -70,10 +67,7 @@ class Trainer:
             process = CollectorProcess(cfg, keys, self.device)
             self.base_env = RemoteGoalEnv(self.base_env, process)
         self.train_env = self.curriculum.wrap_env(self.base_env)
-        policy, self.random_phase = self.agent.explore_policy, None
-        if cfg.algo.random_steps > 0:  # mrl's initial random actions, after the agent's exploration
-            self.random_phase = RandomActionPhase(GoalEnvDims.from_env(self.base_env, keys).max_action, keys)
-            policy = TensorDictSequential(policy, self.random_phase)
+        policy, self.random_phase = make_exploring_policy(cfg, self.agent, self.base_env, keys)
         if process is None:
             self.collector = EpisodeCollector(self.train_env, policy, self.T)
         else:

@@ -63,9 +63,7 @@ def _build_worker(cfg, keys: GoalKeys):
     """The worker's training envs (seeded as the main process's) and exploring policy, on the CPU."""
     from vds_torchrl.algorithms import ALGORITHMS
     from vds_torchrl.envs.factory import make_env
-    from vds_torchrl.envs.specs import GoalEnvDims
-    from vds_torchrl.modules.exploration import RandomActionPhase
-    from vds_torchrl.trainers.builders import discount
+    from vds_torchrl.trainers.builders import discount, make_exploring_policy
 
     torch.set_num_threads(1)  # the main process has the other core(s)
     env = make_env(
@@ -78,12 +76,7 @@ def _build_worker(cfg, keys: GoalKeys):
     )
     agent_class = ALGORITHMS[cfg.algo.name].agent_class()
     agent = agent_class.from_config(cfg.algo, env, discount(cfg, env.max_episode_steps), torch.device("cpu"), keys)
-    policy, random_phase = agent.explore_policy, None
-    if cfg.algo.random_steps > 0:
-        from tensordict.nn import TensorDictSequential
-
-        random_phase = RandomActionPhase(GoalEnvDims.from_env(env, keys).max_action, keys)
-        policy = TensorDictSequential(policy, random_phase)
+    policy, random_phase = make_exploring_policy(cfg, agent, env, keys)
     torch.manual_seed(int(cfg.seed) + WORKER_SEED_OFFSET)
     return env, agent.explore_policy, policy, random_phase
 
