@@ -216,3 +216,45 @@ def test_random_actions_of_the_first_steps_reach_the_worker(compose, tiny, tmp_p
         rollout = recorder.rollouts[c]
         assert torch.allclose(rollout.get("action"), _actions(t, weights, rollout), atol=1e-6) == (c > 0), c
     t.close()
+
+
+def test_a_checkpoint_loads_with_or_without_overlap(compose, tiny, tmp_path):
+    """The env streams keep the layout of a run without overlap, so vds-eval needs no collector process;
+    a checkpoint of the layout before 2026-12-22 (noise stream inside rng.train_env) still resumes."""
+    from vds_torchrl.trainers.evaluate import evaluate_checkpoint, load_trainer
+
+    overrides = [*tiny, "env=maze_a", "trainer.n_epochs=1"]
+    t = _trainer(compose, overrides, tmp_path / "overlap")
+    t.train()
+    state = t.state_dict()
+    path = t.save_checkpoint()
+    t.close()
+    plain = _trainer(compose, overrides, tmp_path / "plain", overlap=False)
+    assert state["rng"]["train_env"].keys() == plain.base_env.rng_state().keys()
+    plain.load_state_dict(state)  # without overlap: the episodes in flight are dropped, nothing else differs
+    assert torch.equal(plain.base_env._generator.get_state(), state["rng"]["train_env"]["goals"])
+    plain.close()
+    loaded = load_trainer(path, tmp_path / "scratch")
+    assert loaded.collector.__class__.__name__ == "EpisodeCollector"  # no worker was started
+    loaded.close()
+    assert 0.0 <= evaluate_checkpoint(path, episodes=4)["eval/success_rate"] <= 1.0
+
+    legacy = dict(
+        state, rng={**state["rng"], "train_env": {"env": state["rng"]["train_env"], "torch": torch.get_rng_state()}}
+    )
+    legacy["collector"] = {"pending_rollout": state["collector"]["pending_rollout"]}
+    resumed = _trainer(compose, overrides, tmp_path / "legacy")
+    resumed.load_state_dict(legacy)
+    assert resumed.collector.process.call("get_torch_rng").equal(legacy["rng"]["train_env"]["torch"])
+    resumed.close()
+
+
+def test_the_proxy_env_answers_static_attributes_and_refuses_live_ones(compose, tiny, tmp_path):
+    """The local copy never steps: its position or simulators would be stale, so they are refused in one line."""
+    t = _trainer(compose, [*tiny, "env=maze_a"], tmp_path)
+    env = t.base_env
+    assert env.max_episode_steps == t.T and env.family is env.local.family
+    with pytest.raises(AttributeError, match="static attributes only") as err:
+        env.position  # noqa: B018 - the attribute access is the test
+    assert "\n" not in str(err.value)
+    t.close()

@@ -21,7 +21,7 @@ from vds_torchrl.trainers.checkpoint import CheckpointError, checkpoint_config, 
 
 
 def load_trainer(target: str | Path, run_dir: str | Path, device: str | None = "cpu"):
-    """A :class:`Trainer` rebuilt from a checkpoint's own config, with its state loaded.
+    """A :class:`Trainer` rebuilt from a checkpoint's own config, with its state loaded (and no collector process).
 
     ``run_dir`` is a scratch folder: the trainer may write there (memory-mapped replay),
     and ``Trainer.resume_from`` is avoided on purpose, because it truncates the metric files
@@ -33,6 +33,7 @@ def load_trainer(target: str | Path, run_dir: str | Path, device: str | None = "
     state = load_checkpoint(path)
     cfg = checkpoint_config(state, path)
     cfg.logger.backends = []
+    cfg.trainer.overlap = False  # nothing is collected here: no collector process (its checkpoints load either way)
     if device is not None:
         cfg.device = device
     trainer = Trainer(cfg, run_dir, callbacks=[])

@@ -137,6 +137,8 @@ class Trainer:
                 )
         progress.add("train", losses, self.cfg.algo.n_batches)
         progress.add("curriculum", curriculum_stats, 1)
+        # the main process's share of collection: resets, goal choice, stepping (with overlap: waiting for
+        # the worker, then the next episodes' resets and goals), storing
         progress.add_time("time/collect_s", t1 - t0)
         progress.add_time("time/update_s", t2 - t1)
         progress.add_time("time/curriculum_s", t3 - t2)

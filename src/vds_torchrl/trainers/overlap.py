@@ -117,11 +117,15 @@ def _worker_main(conn, parent_end, cfg, keys: GoalKeys) -> None:
                         tensordict=initial,
                         break_when_any_done=False,
                     )
-            elif command == "get_rng":
-                out = {"env": env.rng_state(), "torch": torch.get_rng_state()}
+            elif command == "get_rng":  # the envs' streams: the same layout as without overlap
+                out = env.rng_state()
             elif command == "set_rng":
-                env.set_rng_state(args[0]["env"])
-                torch.set_rng_state(args[0]["torch"])
+                env.set_rng_state(args[0])
+                out = None
+            elif command == "get_torch_rng":  # the exploration noise's stream
+                out = torch.get_rng_state()
+            elif command == "set_torch_rng":
+                torch.set_rng_state(args[0])
                 out = None
             else:
                 raise ValueError(f"unknown request {command!r}")
@@ -203,8 +207,10 @@ class RemoteGoalEnv(EnvBase):
     """The main process's view of the worker's training envs: the curriculum's transform wraps it.
 
     Reset, ``sample_goal_candidates`` and the random streams go to the worker; what does not change
-    (specs, ``family``, ``goal_space``, ``max_episode_steps``...) comes from ``local``, a copy of the
-    envs built from the same config that never steps. Steps happen only in the worker.
+    (specs and :attr:`STATIC_ATTRIBUTES`: ``family``, ``goal_space``, ``max_episode_steps``...) comes
+    from ``local``, a copy of the envs built from the same config that never steps; any other
+    attribute (a position, the simulators) is refused, since ``local``'s would be stale. Steps
+    happen only in the worker.
     """
 
     def __init__(self, local: EnvBase, process: CollectorProcess) -> None:
@@ -218,12 +224,25 @@ class RemoteGoalEnv(EnvBase):
         if local.state_spec is not None and len(local.state_spec.keys()):
             self.state_spec = local.state_spec.clone()
 
+    #: what ``local`` answers for the worker's envs: fixed at construction (a position, a simulator's state would not be)
+    STATIC_ATTRIBUTES = frozenset(
+        {
+            "family", "goal_space", "max_episode_steps", "num_envs", "keys", "env_id", "maze_name", "layout",
+            "start", "wall_layout", "start_position", "observation_dim", "goal_dim", "action_dim", "max_action",
+        }
+    )  # fmt: skip
+
     def __getattr__(self, name: str):
         try:
             return super().__getattr__(name)
         except AttributeError:
-            if name.startswith("_") or "local" not in self.__dict__:
-                raise
+            if name not in self.STATIC_ATTRIBUTES or "local" not in self.__dict__:
+                if name.startswith("_"):
+                    raise
+                raise AttributeError(
+                    f"{type(self).__name__} has no {name!r}: with trainer.overlap=true the training envs step in "
+                    f"the collector process (static attributes only: {', '.join(sorted(self.STATIC_ATTRIBUTES))})"
+                ) from None
             return getattr(self.__dict__["local"], name)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -297,11 +316,21 @@ class OverlappedCollector:
         return rollout
 
     def state_dict(self) -> dict:
-        """The episodes in flight (waited for), so a resumed run continues with them."""
+        """The episodes in flight (waited for) and the worker's noise stream, so a resumed run continues exactly.
+
+        The worker's env streams are the checkpoint's ``rng.train_env``, in the layout of a run
+        without overlap: a checkpoint of either mode loads in the other (then without the episodes
+        in flight, which a run without overlap does not have).
+        """
         self.wait()
-        return {"pending_rollout": None if self._ready is None else self._ready.cpu().to_dict()}
+        return {
+            "pending_rollout": None if self._ready is None else self._ready.cpu().to_dict(),
+            "worker_torch_rng": self.process.call("get_torch_rng"),
+        }
 
     def load_state_dict(self, state: dict) -> None:
+        if "worker_torch_rng" in state:
+            self.process.call("set_torch_rng", state["worker_torch_rng"])
         pending = state.get("pending_rollout")
         if pending is not None:
             batch = next(iter(_leaves(pending))).shape[:2]

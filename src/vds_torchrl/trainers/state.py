@@ -75,11 +75,19 @@ def load_run_state(trainer, state: dict) -> None:
         trainer.epoch, trainer.env_steps = int(state["epoch"]), int(state["env_steps"])
         trainer.progress = EpochProgress.from_state(state["progress"])
         trainer.wandb_run_id = state.get("wandb_run_id")
-        trainer.collector.load_state_dict(state.get("collector", {}))
+        collector, train_env_rng = _split_worker_streams(state.get("collector", {}), state["rng"]["train_env"])
+        trainer.collector.load_state_dict(collector)
         set_rng_state(state["rng"]["global"])
-        trainer.base_env.set_rng_state(state["rng"]["train_env"])
+        trainer.base_env.set_rng_state(train_env_rng)
         trainer.eval_env.set_rng_state(state["rng"]["eval_env"])
     except (KeyError, RuntimeError, ValueError) as err:
         raise CheckpointError(
             f"checkpoint does not match this run's config ({type(err).__name__}: {str(err)[:200]})"
         ) from None
+
+
+def _split_worker_streams(collector: dict, train_env_rng: dict) -> tuple[dict, dict]:
+    """Checkpoints of ``trainer.overlap`` before 2026-12-22 kept the worker's noise stream in ``rng.train_env``."""
+    if set(train_env_rng) == {"env", "torch"}:  # no env's own streams have this layout
+        return {**collector, "worker_torch_rng": train_env_rng["torch"]}, train_env_rng["env"]
+    return collector, train_env_rng
