@@ -8,7 +8,8 @@ One command:
 2. ``vds-plot``: curves with bands, ``summary.md``/``summary.csv`` with the rliable statistics
    and the performance profile in ``docs/results/<stage>/plots``;
 3. links the goal-space figures of seed 0 of each (env, curriculum) at three points of
-   training (first, median, last written) from the page;
+   training (first, median, last written) from the page, and tabulates every maze run's last
+   frontier report (the Figure 4 claim, :func:`frontier_table`);
 4. writes the stage's table between ``<!-- vds-reproduce:<stage> -->`` markers of
    ``docs/results/README.md`` (a new section at the end the first time).
 
@@ -26,6 +27,7 @@ summed from the runs' ``time/epoch_s`` (CPU-hours at one torch thread per run).
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import subprocess
 import sys
@@ -182,6 +184,51 @@ def cpu_hours(runs: Path) -> float:
     return total / 3600.0
 
 
+#: the columns of :func:`frontier_table`: (heading, key of ``frontier_epochNNNN.json``)
+FRONTIER_COLUMNS = (
+    ("solved share", "solved_share"),
+    ("frontier / uniform", "frontier_vs_uniform"),
+    ("deep inside / uniform", "deep_inside_vs_uniform"),
+    ("just outside / uniform", "just_outside_vs_uniform"),
+    ("corr(p, mean Q)", "corr_p_q"),
+)
+
+
+def frontier_table(runs: Path) -> str:
+    """The Figure 4 claim per run: each curriculum's last ``frontier_epochNNNN.json`` (written with its
+    goal-space figures), as a Markdown table and a count of the runs that favour the frontier.
+
+    Uniform goals are left out: they put exactly their share everywhere (1.00x) by construction.
+    """
+    rows, favour = [], []
+    for seed_dir in sorted(runs.glob("*/*/seed=*"), key=lambda d: (d.parents[1].name, d.parent.name, d.name)):
+        reports = sorted((seed_dir / "figures").glob("frontier_epoch*.json"))
+        if not reports or seed_dir.parent.name == "uniform":
+            continue
+        report = json.loads(reports[-1].read_text())
+        evals = [
+            r["eval/success_rate"] for r in read_metric_rows(seed_dir / "metrics.jsonl") if "eval/success_rate" in r
+        ]
+        final = f"{evals[-1]:.2f}" if evals else "-"
+        cells = [f"{float(report[key]):.2f}" for _, key in FRONTIER_COLUMNS]
+        name = f"{seed_dir.parents[1].name} / {seed_dir.parent.name} / {seed_dir.name.removeprefix('seed=')}"
+        rows.append(f"| {name} | {report['epoch']} | {report['grid']} | {final} | " + " | ".join(cells) + " |")
+        favour.append(float(report["frontier_vs_uniform"]) > 1.0)
+    if not rows:
+        return ""
+    heading = "| env / curriculum / seed | epoch | grid | final success | " + " | ".join(h for h, _ in FRONTIER_COLUMNS)
+    lines = [
+        "Goals at the frontier of the solved region (Figure 4), from each run's last `figures/frontier_epochNNNN.json`: "
+        "the curriculum's probability mass per region over that region's share of the free goals (1.00 = uniform). "
+        f"**{sum(favour)} of {len(favour)} runs put more than their uniform share on the frontier.**",
+        "",
+        heading + " |",
+        "|" + "---|" * (4 + len(FRONTIER_COLUMNS)),
+        *rows,
+    ]
+    return "\n".join(lines)
+
+
 def update_readme(readme: Path, stage: str, section: str) -> None:
     """Replace the stage's marked block of ``readme`` (append a new section if it has none).
 
@@ -208,6 +255,8 @@ def section_text(stage: str, spec: Stage, plots: Path, figures: list[Path], hour
     summary = (plots / "summary.md").read_text().strip() if (plots / "summary.md").exists() else "(no runs yet)"
     lines = [f"## {spec.title}", "", f"Regenerate: `vds-reproduce {stage}` (results in `{stage}/`).", ""]
     lines += [*spec.notes, f"Compute so far: {hours:.1f} CPU-hours (sum of epoch wall times).", "", summary, ""]
+    frontier = frontier_table(plots.parent / "runs")
+    lines += [frontier, ""] if frontier else []
     curves = sorted(p.relative_to(root).as_posix() for p in plots.glob("*.png"))
     lines += [f"![{Path(c).stem}]({c})" for c in curves]
     if figures:
