@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -192,37 +193,53 @@ FRONTIER_COLUMNS = (
     ("just outside / uniform", "just_outside_vs_uniform"),
     ("corr(p, mean Q)", "corr_p_q"),
 )
+#: a ratio this close to 1 is uniform goals' own (float error of the maps' normalisation)
+UNIFORM_TOLERANCE = 1e-6
 
 
 def frontier_table(runs: Path) -> str:
-    """The Figure 4 claim per run: each curriculum's last ``frontier_epochNNNN.json`` (written with its
+    """The Figure 4 claim per run: each run's last ``frontier_epochNNNN.json`` (written with its
     goal-space figures), as a Markdown table and a count of the runs that favour the frontier.
 
-    Uniform goals are left out: they put exactly their share everywhere (1.00x) by construction.
+    Runs whose goals put exactly their share everywhere (uniform goals, by construction) are left
+    out; a run without a frontier (nothing or everything solved) is listed but not counted.
     """
-    rows, favour = [], []
-    for seed_dir in sorted(runs.glob("*/*/seed=*"), key=lambda d: (d.parents[1].name, d.parent.name, d.name)):
+
+    def order(seed_dir: Path) -> tuple:
+        return seed_dir.parents[1].name, seed_dir.parent.name, int(seed_dir.name.removeprefix("seed=") or 0)
+
+    rows, favour, no_frontier = [], 0, 0
+    for seed_dir in sorted(runs.glob("*/*/seed=*[0-9]"), key=order):
         reports = sorted((seed_dir / "figures").glob("frontier_epoch*.json"))
-        if not reports or seed_dir.parent.name == "uniform":
+        if not reports:
             continue
         report = json.loads(reports[-1].read_text())
-        evals = [
-            r["eval/success_rate"] for r in read_metric_rows(seed_dir / "metrics.jsonl") if "eval/success_rate" in r
-        ]
-        final = f"{evals[-1]:.2f}" if evals else "-"
-        cells = [f"{float(report[key]):.2f}" for _, key in FRONTIER_COLUMNS]
+        values = [float(report.get(key, math.nan)) for _, key in FRONTIER_COLUMNS]
+        ratios = [v for (_, key), v in zip(FRONTIER_COLUMNS, values, strict=True) if key.endswith("_vs_uniform")]
+        if all(abs(v - 1.0) < UNIFORM_TOLERANCE for v in ratios):
+            continue
+        success = {r.get("epoch"): r["eval/success_rate"] for r in read_metric_rows(seed_dir / "metrics.jsonl")}
+        final = success.get(report.get("epoch"))
+        frontier = float(report.get("frontier_vs_uniform", math.nan))
+        if math.isfinite(frontier):
+            favour += frontier > 1.0 + UNIFORM_TOLERANCE
+        else:
+            no_frontier += 1
         name = f"{seed_dir.parents[1].name} / {seed_dir.parent.name} / {seed_dir.name.removeprefix('seed=')}"
-        rows.append(f"| {name} | {report['epoch']} | {report['grid']} | {final} | " + " | ".join(cells) + " |")
-        favour.append(float(report["frontier_vs_uniform"]) > 1.0)
+        cells = [name, report.get("epoch", "-"), report.get("grid", "-"), "-" if final is None else f"{final:.2f}"]
+        rows.append("| " + " | ".join(map(str, cells + [f"{v:.2f}" for v in values])) + " |")
     if not rows:
         return ""
-    heading = "| env / curriculum / seed | epoch | grid | final success | " + " | ".join(h for h, _ in FRONTIER_COLUMNS)
+    counted = len(rows) - no_frontier
+    headline = f"**{favour} of {counted} runs put more than their uniform share on the frontier**"
+    headline += f" ({no_frontier} without a frontier: nothing or everything solved)." if no_frontier else "."
+    heading = "| env / curriculum / seed | epoch | grid | success at that epoch | "
     lines = [
         "Goals at the frontier of the solved region (Figure 4), from each run's last `figures/frontier_epochNNNN.json`: "
         "the curriculum's probability mass per region over that region's share of the free goals (1.00 = uniform). "
-        f"**{sum(favour)} of {len(favour)} runs put more than their uniform share on the frontier.**",
+        + headline,
         "",
-        heading + " |",
+        heading + " | ".join(h for h, _ in FRONTIER_COLUMNS) + " |",
         "|" + "---|" * (4 + len(FRONTIER_COLUMNS)),
         *rows,
     ]

@@ -153,27 +153,30 @@ def test_every_stage_sweep_parses_composes_and_validates(stage):
 
 
 def test_the_frontier_table_reads_each_runs_last_report(tmp_path):
-    """One row per non-uniform run from its latest frontier JSON (not an earlier one), with its final success;
-    the headline counts the runs whose frontier mass exceeds the uniform share."""
+    """One row per non-uniform run from its latest frontier JSON (not an earlier one), with the success of that
+    epoch; the headline counts the runs whose frontier mass exceeds the uniform share (runs without a frontier
+    apart); seeds sort as numbers."""
+    nan = float("nan")
     for env, curriculum, seed, ratios in (
-        ("maze_a", "vds_light", 0, [0.5, 1.4]),  # the last report (epoch 2) is what counts
-        ("maze_a", "vds_light", 1, [1.6, 0.8]),
-        ("maze_a", "uniform", 0, [1.0, 1.0]),  # uniform by construction: left out
+        ("maze_a", "vds_light", 10, [(0.5, 0.9), (1.4, 0.9)]),  # the last report (epoch 2) is what counts
+        ("maze_a", "vds_light", 2, [(1.6, 0.9), (0.8, 0.9)]),
+        ("maze_a", "vds_light", 3, [(nan, 0.9), (nan, 0.9)]),  # nothing solved: no frontier
+        ("maze_a", "uniform", 0, [(1.0, 1.0), (1.0 + 1e-8, 1.0)]),  # uniform by construction: left out
     ):
         run = tmp_path / "runs" / env / curriculum / f"seed={seed}"
         (run / "figures").mkdir(parents=True)
-        (run / "metrics.jsonl").write_text(
-            "".join(json.dumps({"epoch": e, "eval/success_rate": 0.25 * e}) + "\n" for e in (1, 2))
-        )
-        for epoch, ratio in enumerate(ratios, start=1):
-            report = {"epoch": epoch, "grid": 25, "frontier_vs_uniform": ratio, "solved_share": 0.5}
-            report |= {"deep_inside_vs_uniform": 0.9, "just_outside_vs_uniform": 0.7, "corr_p_q": float("nan")}
+        rows = [{"epoch": e, "eval/success_rate": 0.25 * e} for e in (1, 2, 3)]  # epoch 3: no report yet
+        (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        for epoch, (frontier, other) in enumerate(ratios, start=1):
+            report = {"epoch": epoch, "grid": 25, "frontier_vs_uniform": frontier, "solved_share": 0.5}
+            report |= {"deep_inside_vs_uniform": other, "just_outside_vs_uniform": other, "corr_p_q": nan}
             (run / "figures" / f"frontier_epoch{epoch:04d}.json").write_text(json.dumps(report))
     table = reproduce.frontier_table(tmp_path / "runs")
-    assert "**1 of 2 runs put more than their uniform share on the frontier.**" in table
+    assert "**1 of 2 runs put more than their uniform share on the frontier** (1 without a frontier" in table
     rows = [line for line in table.splitlines() if line.startswith("| maze_a")]
     assert rows == [
-        "| maze_a / vds_light / 0 | 2 | 25 | 0.50 | 0.50 | 1.40 | 0.90 | 0.70 | nan |",
-        "| maze_a / vds_light / 1 | 2 | 25 | 0.50 | 0.50 | 0.80 | 0.90 | 0.70 | nan |",
+        "| maze_a / vds_light / 2 | 2 | 25 | 0.50 | 0.50 | 0.80 | 0.90 | 0.90 | nan |",
+        "| maze_a / vds_light / 3 | 2 | 25 | 0.50 | 0.50 | nan | 0.90 | 0.90 | nan |",
+        "| maze_a / vds_light / 10 | 2 | 25 | 0.50 | 0.50 | 1.40 | 0.90 | 0.90 | nan |",
     ]
     assert reproduce.frontier_table(tmp_path / "nothing") == ""

@@ -258,3 +258,17 @@ def test_the_proxy_env_answers_static_attributes_and_refuses_live_ones(compose, 
         env.position  # noqa: B018 - the attribute access is the test
     assert "\n" not in str(err.value)
     t.close()
+
+
+@pytest.mark.parametrize("env", ["maze_a", "fetch_reach"])
+def test_goal_space_figures_are_drawn_with_overlap(compose, tiny, tmp_path, env):
+    """The task is told from the proxy's local copy: mazes get their figure and frontier report, Fetch its figure."""
+    from vds_torchrl.viz.heatmaps import render_goal_figures
+
+    t = _trainer(compose, [*tiny, f"env={env}", "curriculum=vds_light"], tmp_path)
+    t.train()
+    written = render_goal_figures(t, tmp_path / "figures", t.epoch, grid=9, frontier=True)
+    t.close()
+    names = sorted(p.name for p in written)
+    assert names[-1].startswith("goal_space_epoch") and all(p.is_file() for p in written)
+    assert any(n.startswith("frontier_epoch") for n in names) == (env == "maze_a")

@@ -1,4 +1,5 @@
-"""A run's checkpoint state: the layout of ``checkpoint.pt`` (unchanged since checkpoint-v1)."""
+"""A run's checkpoint state: the layout of ``checkpoint.pt`` (checkpoint-v1; ``trainer.overlap`` runs add
+``collector``: episodes in flight and the collector process's noise stream, since 2026-12-22 outside ``rng``)."""
 
 from __future__ import annotations
 

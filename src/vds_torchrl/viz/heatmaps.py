@@ -291,9 +291,10 @@ def render_goal_figures(trainer, out_dir: str | Path, epoch: int, grid: int = 41
     from vds_torchrl.envs.maze import MazeEnv
 
     env, cfg = trainer.base_env, trainer.cfg
+    task = getattr(env, "local", env)  # trainer.overlap: a proxy env (RemoteGoalEnv); its local copy tells the task
     path = Path(out_dir) / FIGURE_NAME.format(epoch=epoch)
     title = f"{cfg.env.name} · curriculum {trainer.curriculum.name} · epoch {epoch} · {trainer.env_steps:,} env steps"
-    if isinstance(env, MazeEnv):
+    if isinstance(task, MazeEnv):
         maps = maze_goal_maps(trainer, grid)
         paths = [plot_maze_maps(maps, path, title)]
         if frontier:
@@ -301,9 +302,9 @@ def render_goal_figures(trainer, out_dir: str | Path, epoch: int, grid: int = 41
             paths.append(path.with_name(f"frontier_epoch{epoch:04d}.json"))
             paths[-1].write_text(json.dumps(report, indent=1) + "\n")
         return paths
-    if is_ant_maze(env):
+    if is_ant_maze(task):
         return [plot_ant_maps(ant_goal_maps(trainer, grid), path, f"{title} · top-down (x, y)")]
-    if is_fetch(env):
+    if is_fetch(task):
         return [plot_fetch_maps(fetch_goal_maps(trainer, grid * grid), path, f"{title} · top-down (x, y)")]
     log.debug("no goal-space figure for %s (only the mazes, Ant mazes and Fetch tasks have one)", cfg.env.id)
     return []
