@@ -30,6 +30,7 @@ import argparse
 import json
 import math
 import signal
+import statistics
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -199,16 +200,17 @@ UNIFORM_TOLERANCE = 1e-6
 
 def frontier_table(runs: Path) -> str:
     """The Figure 4 claim per run: each run's last ``frontier_epochNNNN.json`` (written with its
-    goal-space figures), as a Markdown table and a count of the runs that favour the frontier.
+    goal-space figures), as a Markdown table grouped by curriculum, and per curriculum the count of
+    the runs that favour the frontier (the claim is VDS's: other curricula are counted apart).
 
     Runs whose goals put exactly their share everywhere (uniform goals, by construction) are left
     out; a run without a frontier (nothing or everything solved) is listed but not counted.
     """
 
     def order(seed_dir: Path) -> tuple:
-        return seed_dir.parents[1].name, seed_dir.parent.name, int(seed_dir.name.removeprefix("seed=") or 0)
+        return seed_dir.parent.name, seed_dir.parents[1].name, int(seed_dir.name.removeprefix("seed=") or 0)
 
-    rows, favour, no_frontier = [], 0, 0
+    rows, frontiers, no_frontier = [], {}, {}  # frontier ratios and frontier-less runs per curriculum
     for seed_dir in sorted(runs.glob("*/*/seed=*[0-9]"), key=order):
         reports = sorted((seed_dir / "figures").glob("frontier_epoch*.json"))
         if not reports:
@@ -220,24 +222,30 @@ def frontier_table(runs: Path) -> str:
             continue
         success = {r.get("epoch"): r["eval/success_rate"] for r in read_metric_rows(seed_dir / "metrics.jsonl")}
         final = success.get(report.get("epoch"))
-        frontier = float(report.get("frontier_vs_uniform", math.nan))
+        curriculum, frontier = seed_dir.parent.name, float(report.get("frontier_vs_uniform", math.nan))
+        frontiers.setdefault(curriculum, [])
         if math.isfinite(frontier):
-            favour += frontier > 1.0 + UNIFORM_TOLERANCE
+            frontiers[curriculum].append(frontier)
         else:
-            no_frontier += 1
-        name = f"{seed_dir.parents[1].name} / {seed_dir.parent.name} / {seed_dir.name.removeprefix('seed=')}"
+            no_frontier[curriculum] = no_frontier.get(curriculum, 0) + 1
+        name = f"{curriculum} / {seed_dir.parents[1].name} / {seed_dir.name.removeprefix('seed=')}"
         cells = [name, report.get("epoch", "-"), report.get("grid", "-"), "-" if final is None else f"{final:.2f}"]
         rows.append("| " + " | ".join(map(str, cells + [f"{v:.2f}" for v in values])) + " |")
     if not rows:
         return ""
-    counted = len(rows) - no_frontier
-    headline = f"**{favour} of {counted} runs put more than their uniform share on the frontier**"
-    headline += f" ({no_frontier} without a frontier: nothing or everything solved)." if no_frontier else "."
-    heading = "| env / curriculum / seed | epoch | grid | success at that epoch | "
+    counts = []
+    for curriculum, ratios in frontiers.items():
+        favour = sum(r > 1.0 + UNIFORM_TOLERANCE for r in ratios)
+        count = f"**{curriculum}: {favour} of {len(ratios)}**"
+        count += f" (median {statistics.median(ratios):.2f})" if ratios else ""
+        count += f" (+{no_frontier[curriculum]} without a frontier)" if curriculum in no_frontier else ""
+        counts.append(count)
+    heading = "| curriculum / env / seed | epoch | grid | success at that epoch | "
     lines = [
         "Goals at the frontier of the solved region (Figure 4), from each run's last `figures/frontier_epochNNNN.json`: "
         "the curriculum's probability mass per region over that region's share of the free goals (1.00 = uniform). "
-        + headline,
+        "Runs that put more than their uniform share on the frontier, per curriculum (median frontier ratio; "
+        "a run without a frontier has nothing or everything solved): " + ", ".join(counts) + ".",
         "",
         heading + " | ".join(h for h, _ in FRONTIER_COLUMNS) + " |",
         "|" + "---|" * (4 + len(FRONTIER_COLUMNS)),

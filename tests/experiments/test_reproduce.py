@@ -154,14 +154,15 @@ def test_every_stage_sweep_parses_composes_and_validates(stage):
 
 def test_the_frontier_table_reads_each_runs_last_report(tmp_path):
     """One row per non-uniform run from its latest frontier JSON (not an earlier one), with the success of that
-    epoch; the headline counts the runs whose frontier mass exceeds the uniform share (runs without a frontier
-    apart); seeds sort as numbers."""
+    epoch; the headline counts, per curriculum, the runs whose frontier mass exceeds the uniform share (runs
+    without a frontier apart); rows group by curriculum and seeds sort as numbers."""
     nan = float("nan")
     for env, curriculum, seed, ratios in (
         ("maze_a", "vds_light", 10, [(0.5, 0.9), (1.4, 0.9)]),  # the last report (epoch 2) is what counts
         ("maze_a", "vds_light", 2, [(1.6, 0.9), (0.8, 0.9)]),
         ("maze_a", "vds_light", 3, [(nan, 0.9), (nan, 0.9)]),  # nothing solved: no frontier
         ("maze_a", "uniform", 0, [(1.0, 1.0), (1.0 + 1e-8, 1.0)]),  # uniform by construction: left out
+        ("maze_b", "alp_gmm", 0, [(1.2, 0.9), (1.2, 0.9)]),  # another curriculum: counted apart from VDS
     ):
         run = tmp_path / "runs" / env / curriculum / f"seed={seed}"
         (run / "figures").mkdir(parents=True)
@@ -172,11 +173,12 @@ def test_the_frontier_table_reads_each_runs_last_report(tmp_path):
             report |= {"deep_inside_vs_uniform": other, "just_outside_vs_uniform": other, "corr_p_q": nan}
             (run / "figures" / f"frontier_epoch{epoch:04d}.json").write_text(json.dumps(report))
     table = reproduce.frontier_table(tmp_path / "runs")
-    assert "**1 of 2 runs put more than their uniform share on the frontier** (1 without a frontier" in table
-    rows = [line for line in table.splitlines() if line.startswith("| maze_a")]
+    assert "**alp_gmm: 1 of 1** (median 1.20), **vds_light: 1 of 2** (median 1.10) (+1 without a frontier)." in table
+    rows = [line for line in table.splitlines() if line.startswith(("| alp_gmm", "| vds_light", "| uniform"))]
     assert rows == [
-        "| maze_a / vds_light / 2 | 2 | 25 | 0.50 | 0.50 | 0.80 | 0.90 | 0.90 | nan |",
-        "| maze_a / vds_light / 3 | 2 | 25 | 0.50 | 0.50 | nan | 0.90 | 0.90 | nan |",
-        "| maze_a / vds_light / 10 | 2 | 25 | 0.50 | 0.50 | 1.40 | 0.90 | 0.90 | nan |",
+        "| alp_gmm / maze_b / 0 | 2 | 25 | 0.50 | 0.50 | 1.20 | 0.90 | 0.90 | nan |",
+        "| vds_light / maze_a / 2 | 2 | 25 | 0.50 | 0.50 | 0.80 | 0.90 | 0.90 | nan |",
+        "| vds_light / maze_a / 3 | 2 | 25 | 0.50 | 0.50 | nan | 0.90 | 0.90 | nan |",
+        "| vds_light / maze_a / 10 | 2 | 25 | 0.50 | 0.50 | 1.40 | 0.90 | 0.90 | nan |",
     ]
     assert reproduce.frontier_table(tmp_path / "nothing") == ""
