@@ -234,6 +234,18 @@ def test_table_warns_when_methods_end_at_different_steps():
     assert "MazeA" in note and "HER 40,000" in note and "MazeB" not in note
 
 
+def test_table_warns_about_methods_with_one_seed():
+    rows = [
+        {"task": "MazeA", "method": "HER", "seeds": 5},
+        {"task": "MazeA", "method": "ALP-GMM+HER", "seeds": 1},
+        {"task": "MazeB", "method": "ALP-GMM+HER", "seeds": 3},
+        {"task": "aggregate", "method": "RIAC+HER", "seeds": 1},  # an aggregate row is not a task
+    ]
+    (note,) = pr.single_seed_notes(rows)
+    assert note.startswith("**One seed only**: ALP-GMM+HER (MazeA);")  # only the task where it has one seed
+    assert pr.single_seed_notes(rows[:1]) == []
+
+
 def test_lines_vary_per_task_and_name_algo_presets(tmp_path):
     """A budget that differs only between tasks, or a resume, keeps one line per method (so the aggregate pairs them);
     two algo presets on one task are two lines, named by the preset (not merged as one 'HER'), and a

@@ -51,6 +51,7 @@ from vds_torchrl.viz.results import (
     load_run,
     method_name,
     read_curve,
+    single_seed_notes,
     steps_column,
     steps_to,
     summary_rows,
@@ -178,7 +179,7 @@ def markdown_table(
     ]
     if smooth > 1:
         notes.append(f"Each run's curve is a trailing mean over {smooth} evaluations before seeds are aggregated.")
-    notes += unequal_budget_notes(rows)
+    notes += unequal_budget_notes(rows) + single_seed_notes(rows)
     if stats is not None:
         notes.append(
             f"IQM: interquartile mean (25% trimmed) of the runs' final success / AUC; [{ci:g}% stratified-bootstrap "

@@ -379,3 +379,16 @@ def unequal_budget_notes(rows: list[dict]) -> list[str]:
                 f"**{task}: the methods' final values are at different env_steps** ({shown}); compare with care."
             )
     return notes
+
+
+def single_seed_notes(rows: list[dict]) -> list[str]:
+    """A warning naming the methods run on one seed only: their CIs and P(ref > X) collapse to a point."""
+    alone = defaultdict(list)
+    for r in (r for r in rows if r["task"] != AGGREGATE and r.get("seeds") == 1):
+        alone[r["method"]].append(r["task"])
+    if not alone:
+        return []
+    shown = ", ".join(f"{m} ({', '.join(tasks)})" for m, tasks in alone.items())
+    return [
+        f"**One seed only**: {shown}; their CIs and P(ref > X) have no spread (a point), so they decide nothing yet."
+    ]
