@@ -210,35 +210,32 @@ def frontier_table(runs: Path) -> str:
     def order(seed_dir: Path) -> tuple:
         return seed_dir.parent.name, seed_dir.parents[1].name, int(seed_dir.name.removeprefix("seed=") or 0)
 
-    rows, frontiers, no_frontier = [], {}, {}  # frontier ratios and frontier-less runs per curriculum
+    rows, frontiers = [], {}  # curriculum -> its runs' frontier ratios (NaN: the run has no frontier)
     for seed_dir in sorted(runs.glob("*/*/seed=*[0-9]"), key=order):
         reports = sorted((seed_dir / "figures").glob("frontier_epoch*.json"))
         if not reports:
             continue
         report = json.loads(reports[-1].read_text())
-        values = [float(report.get(key, math.nan)) for _, key in FRONTIER_COLUMNS]
-        ratios = [v for (_, key), v in zip(FRONTIER_COLUMNS, values, strict=True) if key.endswith("_vs_uniform")]
-        if all(abs(v - 1.0) < UNIFORM_TOLERANCE for v in ratios):
+        values = {key: float(report.get(key, math.nan)) for _, key in FRONTIER_COLUMNS}
+        if all(abs(v - 1.0) < UNIFORM_TOLERANCE for key, v in values.items() if key.endswith("_vs_uniform")):
             continue
         success = {r.get("epoch"): r["eval/success_rate"] for r in read_metric_rows(seed_dir / "metrics.jsonl")}
         final = success.get(report.get("epoch"))
-        curriculum, frontier = seed_dir.parent.name, float(report.get("frontier_vs_uniform", math.nan))
-        frontiers.setdefault(curriculum, [])
-        if math.isfinite(frontier):
-            frontiers[curriculum].append(frontier)
-        else:
-            no_frontier[curriculum] = no_frontier.get(curriculum, 0) + 1
+        curriculum = seed_dir.parent.name
+        frontiers.setdefault(curriculum, []).append(values["frontier_vs_uniform"])
         name = f"{curriculum} / {seed_dir.parents[1].name} / {seed_dir.name.removeprefix('seed=')}"
         cells = [name, report.get("epoch", "-"), report.get("grid", "-"), "-" if final is None else f"{final:.2f}"]
-        rows.append("| " + " | ".join(map(str, cells + [f"{v:.2f}" for v in values])) + " |")
+        rows.append("| " + " | ".join(map(str, cells + [f"{v:.2f}" for v in values.values()])) + " |")
     if not rows:
         return ""
     counts = []
-    for curriculum, ratios in frontiers.items():
+    for curriculum, all_ratios in frontiers.items():
+        ratios = [r for r in all_ratios if math.isfinite(r)]
         favour = sum(r > 1.0 + UNIFORM_TOLERANCE for r in ratios)
         count = f"**{curriculum}: {favour} of {len(ratios)}**"
         count += f" (median {statistics.median(ratios):.2f})" if ratios else ""
-        count += f" (+{no_frontier[curriculum]} without a frontier)" if curriculum in no_frontier else ""
+        missing = len(all_ratios) - len(ratios)
+        count += f" (+{missing} without a frontier)" if missing else ""
         counts.append(count)
     heading = "| curriculum / env / seed | epoch | grid | success at that epoch | "
     lines = [
