@@ -90,11 +90,12 @@ trainer:
   n_test_rollouts: 10
   progress_bar: false
   checkpoint_every: 1
-  precision: bf16
+  precision: auto
   compile: false
   num_threads: null
+  overlap: false
 viz:
-  every: 0
+  every: 1000
   grid: 41
 seed: 0
 device: auto

@@ -2,7 +2,7 @@ hydra:
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${env.name}_${hydra:runtime.choices.curriculum}_seed${seed}
   sweep:
-    dir: docs/results/backbones/runs
+    dir: /work/runs/docs/results/backbones/runs
     subdir: ${env.name}/${hydra:runtime.choices.algo}_${hydra:runtime.choices.curriculum}/seed=${seed}
   launcher:
     _target_: hydra._internal.core_plugins.basic_launcher.BasicLauncher
@@ -111,7 +111,7 @@ hydra:
   overrides:
     hydra:
     - hydra.sweep.subdir='${env.name}/${hydra:runtime.choices.algo}_${hydra:runtime.choices.curriculum}/seed=${seed}'
-    - hydra.sweep.dir=docs/results/backbones/runs
+    - hydra.sweep.dir=/work/runs/docs/results/backbones/runs
     - hydra.mode=MULTIRUN
     task:
     - algo=ddpg_her_fast
@@ -119,15 +119,15 @@ hydra:
     - env.num_envs=8
     - trainer.n_cycles=25
     - trainer.n_epochs=25
-    - trainer.precision=bf16
+    - trainer.precision=auto
     - seed=0
+    - viz.every=1000
     - resume=auto
     - trainer.progress_bar=False
-    - viz.every=0
   job:
     name: cli
     chdir: false
-    override_dirname: algo=ddpg_her_fast,env.num_envs=8,env=fetch_push,resume=auto,seed=0,trainer.n_cycles=25,trainer.n_epochs=25,trainer.precision=bf16,trainer.progress_bar=False,viz.every=0
+    override_dirname: algo=ddpg_her_fast,env.num_envs=8,env=fetch_push,resume=auto,seed=0,trainer.n_cycles=25,trainer.n_epochs=25,trainer.precision=auto,trainer.progress_bar=False,viz.every=1000
     id: '0'
     num: 0
     config_name: config
@@ -141,18 +141,18 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /work/runs
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /work/main/conf
+    - path: /work/runs/conf
       schema: file
       provider: main
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/docs/results/backbones/runs/fetch_push/ddpg_her_fast_uniform/seed=0
+    output_dir: /work/runs/docs/results/backbones/runs/fetch_push/ddpg_her_fast_uniform/seed=0
     choices:
       debug: null
       experiment: null

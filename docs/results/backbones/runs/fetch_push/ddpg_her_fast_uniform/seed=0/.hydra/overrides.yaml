@@ -3,8 +3,8 @@
 - env.num_envs=8
 - trainer.n_cycles=25
 - trainer.n_epochs=25
-- trainer.precision=bf16
+- trainer.precision=auto
 - seed=0
+- viz.every=1000
 - resume=auto
 - trainer.progress_bar=False
-- viz.every=0
