@@ -46,7 +46,7 @@ def test_ant_umaze_vds_her_and_her_above_goal_gan():
 
 @pytest.mark.slow
 def test_backbones_page_fast_preset_reaches_0_8_on_fetch_push_by_250k():
-    """Issue 15: the strong preset (``algo=ddpg_her_fast``, bf16, 8 envs) ends at eval success >= 0.8 on
+    """Issue 15: the strong preset (``algo=ddpg_her_fast``, precision=auto, 8 envs) ends at eval success >= 0.8 on
     FetchPush at 250k env steps (mean of 2 seeds); mrl's preset (1 seed) and SAC+HER on MazeA with
     VDS-light and uniform goals (3 seeds, 30k) are on the page."""
     assert reproduce.main(["backbones", "--results", str(RESULTS)]) == 0
