@@ -41,7 +41,8 @@ from vds_torchrl.metrics_file import read_metric_rows
 from vds_torchrl.registry import Registry
 
 ZOO = "uniform,vds_light,alp_gmm,covar_gmm,riac,goal_gan,mega,omega"
-OTHERS = "alp_gmm,covar_gmm,riac,goal_gan,mega,omega"
+GMM_TEACHERS = "alp_gmm,covar_gmm,riac"  # the paper's Section 5.2 baselines: 5 seeds on the mazes
+OTHERS = "goal_gan,mega,omega"  # 3 seeds (the issue's minimum)
 MAZES = ("experiment=paper_baselines", "env=maze_a,maze_b,maze_c")
 EPOCHS_500K = "trainer.n_epochs=100"  # Fetch: 50 cycles x 2 envs x 50 steps = 5k env steps per epoch
 
@@ -81,6 +82,7 @@ STAGES.register(
         "MazeA/B/C, 100k env steps, every curriculum (issue 17)",
         (
             (*MAZES, "curriculum=vds_light,uniform", "seed=0,1,2,3,4", "trainer.n_epochs=100"),
+            (*MAZES, f"curriculum={GMM_TEACHERS}", "seed=0,1,2,3,4", "trainer.n_epochs=100"),
             (*MAZES, f"curriculum={OTHERS}", "seed=0,1,2", "trainer.n_epochs=100"),
         ),
         figures_every=33,
