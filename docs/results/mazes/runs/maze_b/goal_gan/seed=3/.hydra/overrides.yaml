@@ -1,0 +1,8 @@
+- env=maze_b
+- curriculum=goal_gan
+- seed=3
+- experiment=paper_baselines
+- trainer.n_epochs=100
+- viz.every=33
+- resume=auto
+- trainer.progress_bar=False
