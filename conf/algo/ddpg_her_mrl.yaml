@@ -15,8 +15,9 @@
 #   are the desired goal of a uniform stored episode (mrl: of a uniform stored transition, the same law for
 #   equal-length episodes; both may pick the transition's own episode); future offsets are uniform
 #   over t+1..T (mrl rounds u * steps_left, which halves the weight of the two ends)
-# - normaliser: ours (Baselines') is updated from HER samples of each cycle's new episodes, goals
-#   and observations separately, std floor 0.01; mrl's from every observed [obs, goal] state, epsilon 1e-8
+# - normaliser: as mrl's, from every visited (observation, desired goal) state of the new episodes
+#   (normalizer.source=visited), but once per cycle, not per step; std floor max(std, 1e-4) against
+#   mrl's sqrt(var + 1e-8) (the same floor for constant features, e.g. FetchPush's object z)
 # - one backward of critic + actor loss, the actor's through the critic before its step; mrl steps
 #   the critic first and computes the actor loss on the updated critic
 # - evaluation: 10 episodes per env (80 with 8 envs) per epoch; mrl 24
@@ -51,6 +52,9 @@ her:  # mrl's futureactual_2_2: 2/5 future, 2/5 actual (other episodes' goals), 
   replay_k: 2  # future share 2 / (1 + 2 + 2) = 0.4
   actual_k: 2  # actual share 2 / (1 + 2 + 2) = 0.4
   future_warm_up: 25000  # mrl's future_warm_up: only future goals until 25,000 transitions are stored
+normalizer:  # mrl's normaliser (mrl/modules/normalizer.py)
+  eps: 1.0e-4  # std floor: mrl's sqrt(var + 1e-8); Baselines' 0.01 flattens FetchPush's object z and tilt
+  source: visited  # mrl updates it from the visited [obs, desired goal] states, not from HER samples
 exploration:  # mrl's behaviour policy
   random_eps: 0.2  # mrl's eexplore: 20% uniformly random actions
   noise_eps: 0.1  # mrl's action_noise: Gaussian std 0.1 of max_u

@@ -29,3 +29,4 @@ normalizer:  # running mean/std of observations and goals
   eps: 0.01  # lower bound of the std
   clip: 5.0  # clip of the normalised value
   clip_obs: 200.0  # clip of raw observations and goals
+  source: her_samples  # stats from: her_samples (Baselines: HER samples of new episodes) | visited (mrl)

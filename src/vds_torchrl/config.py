@@ -61,6 +61,13 @@ class NetInit(Choice):
     orthogonal = "orthogonal"  # orthogonal weights, zero biases, output layer x 0.1 (mrl's layer_init)
 
 
+class NormalizerSource(Choice):
+    """Which data updates the agent's observation/goal normaliser (``algo.normalizer.source``)."""
+
+    her_samples = "her_samples"  # HER-relabelled samples of each cycle's new episodes (Baselines)
+    visited = "visited"  # every visited (observation, desired goal) of the new episodes (mrl)
+
+
 class Disagreement(Choice):
     """f: ensemble std -> sampling weight of a candidate goal (keys of curriculum.vds.DISAGREEMENT_FUNCTIONS)."""
 
@@ -96,6 +103,7 @@ class NormalizerConfig:
     eps: float = 0.01  # lower bound of the std
     clip: float = 5.0  # clip of the normalised value
     clip_obs: float = 200.0  # clip of raw observations and goals
+    source: NormalizerSource = NormalizerSource.her_samples  # her_samples (Baselines) | visited (mrl)
 
 
 @dataclass

@@ -288,8 +288,12 @@ def test_the_preset_composes_validates_and_is_mrls():
     # mrl optimises once every 2 env steps counted per env: 8 envs x T / 2 per cycle
     assert a.n_batches == cfg.env.num_envs * cfg.env.max_episode_steps // 2
     assert relabel_probability(a.her) == pytest.approx(0.4) and actual_probability(a.her) == pytest.approx(0.4)
-    # the Baselines defaults are unchanged
+    assert (a.normalizer.eps, a.normalizer.source) == (1e-4, "visited")  # mrl's sqrt(var + 1e-8), visited states
+    # the fast preset keeps the normaliser its committed runs used; the Baselines defaults are unchanged
+    f = compose_config(["algo=ddpg_her_fast"]).algo
+    assert (f.hidden, f.batch_size, f.normalizer.eps, f.normalizer.source) == (256, 1000, 0.01, "her_samples")
     d = compose_config([]).algo
+    assert (d.normalizer.eps, d.normalizer.source) == (0.01, "her_samples")
     assert (d.layer_norm, d.target_update_every, d.warmup_steps, d.random_steps, d.her.actual_k) == (False, 0, 0, 0, 0)
     assert (d.activation, d.init) == ("relu", "xavier")
     assert relabel_probability(d.her) == 0.8 and actual_probability(d.her) == 0.0
@@ -339,3 +343,26 @@ def test_smoke_run_trains_and_resumes_exactly_mid_epoch(tmp_path):
     assert resumed.agent.updates == 2 and resumed.env_steps == 20
     assert _no_time(resumed.train()) == expected
     resumed.close()
+
+
+# ---------------------------------------------------------------------- normaliser source
+@pytest.mark.parametrize("source", ["visited", "her_samples"])
+def test_normalizer_learns_from_visited_states_or_from_her_samples(tmp_path, source):
+    """``visited`` (mrl): after the first cycle the statistics are exactly those of the observations and
+    desired goals the envs visited; ``her_samples`` (Baselines): of HER samples, whose goals include
+    relabelled achieved goals, so the goal mean moves away from the visited desired goals'."""
+    t = _trainer(tmp_path, f"algo.normalizer.source={source}", "algo.normalizer.eps=1e-4")
+    rollout = t.collect()
+    t.store(rollout)
+    norm = t.agent.normalizer.module
+    for key, running in ((K.observation, norm.obs), (K.desired_goal, norm.goal)):
+        visited = rollout.get(key).reshape(-1, running.mean.shape[-1]).double()
+        close = torch.allclose(running.mean.double(), visited.mean(0), atol=1e-6)
+        if source == "visited":
+            assert close and running.count.item() == visited.shape[0], key
+            torch.testing.assert_close(
+                running.std.double(), visited.std(0, correction=0).clamp_min(1e-4), atol=1e-5, rtol=0
+            )
+        elif key == K.desired_goal:
+            assert not close
+    t.close()

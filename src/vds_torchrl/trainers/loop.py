@@ -23,6 +23,7 @@ import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
+from vds_torchrl.config import NormalizerSource
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.replay.her import rollout_to_episodes
 from vds_torchrl.trainers.builders import build_components, make_exploring_policy
@@ -100,10 +101,17 @@ class Trainer:
         return rollout
 
     def store(self, rollout: TensorDictBase) -> None:
-        """Store whole episodes, then update the normaliser as Baselines does (on HER samples of them)."""
+        """Store whole episodes, then update the normaliser from them (``algo.normalizer.source``).
+
+        ``her_samples`` (Baselines): HER samples of the new episodes, so goal statistics include the
+        relabelled goals; ``visited`` (mrl): the observations and desired goals the envs visited.
+        """
         rows = self.replay.extend(rollout_to_episodes(rollout, self.keys))
-        sample = self.replay.sample_from(torch.as_tensor(rows, device=self.device).view(-1), rollout.numel())
-        self.agent.update_normalizer(sample.get(self.keys.observation), sample.get(self.keys.desired_goal))
+        if self.cfg.algo.normalizer.source == NormalizerSource.visited:
+            source = rollout
+        else:
+            source = self.replay.sample_from(torch.as_tensor(rows, device=self.device).view(-1), rollout.numel())
+        self.agent.update_normalizer(source.get(self.keys.observation), source.get(self.keys.desired_goal))
 
     def update(self, n: int | None = None) -> dict[str, float]:
         """``n`` (default ``algo.n_batches``) agent updates; their mean losses (none before ``algo.warmup_steps``)."""
