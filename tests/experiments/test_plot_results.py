@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
+from omegaconf import OmegaConf
 
 from vds_torchrl.viz import plot_results as pr
 
@@ -32,10 +34,14 @@ def make_run(
 ) -> Path:
     d = root / (subdir or f"{env}/{curriculum}/seed={seed}")
     (d / ".hydra").mkdir(parents=True)
-    (d / ".hydra" / "config.yaml").write_text(
-        f"env:\n  name: {env}\n  id: {env_id}\ncurriculum:\n  name: {curriculum}\n  ensemble_size: 3\n"
-        f"algo:\n  her:\n    enabled: {str(her).lower()}\nseed: {seed}\n"
+    cfg = OmegaConf.create(
+        {"env": {"name": env, "id": env_id}, "curriculum": {"name": curriculum, "ensemble_size": 3}}
+        | {"algo": {"her": {"enabled": her}}, "seed": seed}
     )
+    for key, _, value in (o.partition("=") for o in overrides):
+        if "." in key and not key.startswith(("hydra.", "viz.")):  # the resolved config holds what a run set
+            OmegaConf.update(cfg, key, yaml.safe_load(value), force_add=True)
+    OmegaConf.save(cfg, d / ".hydra" / "config.yaml")
     ov = [f"env={env}", f"curriculum={curriculum}", f"seed={seed}", *overrides]
     (d / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in ov))
     with (d / "metrics.jsonl").open("w") as f:
@@ -143,6 +149,22 @@ def test_swept_overrides_become_lines_and_line_keys(tmp_path):
     assert float(rows["VDS+HER ensemble_size=5"]["final_success"]) == pytest.approx(1.0)
     assert pr.main([str(root), "--out", str(tmp_path / "b"), "--line", "algo.her.enabled", "--stats-reps", "50"]) == 0
     assert set(read_summary(tmp_path / "b")) == {"enabled=True", "enabled=False"}
+
+
+def test_an_override_restating_the_resolved_value_splits_no_line(tmp_path):
+    """A run that typed a value its preset already has (``algo.normalizer.eps=0.0001`` where another run of the task
+    got 1e-4 from its yaml) is on the same line; a run whose resolved value differs is not."""
+    root = tmp_path / "sweep"
+    typed = [[], ["algo.normalizer.eps=0.0001"], ["algo.normalizer.eps=0.01"]]
+    for seed, overrides in enumerate(typed):
+        d = make_run(root, "maze_a", "uniform", seed, [0.1, 0.2], steps=[1000, 2000], overrides=overrides)
+        cfg = OmegaConf.load(d / ".hydra" / "config.yaml")
+        if not overrides:  # the preset's own value, not typed
+            OmegaConf.update(cfg, "algo.normalizer.eps", 1e-4, force_add=True)
+            OmegaConf.save(cfg, d / ".hydra" / "config.yaml")
+    assert pr.main([str(root), "--out", str(tmp_path / "out"), "--stats-reps", "50"]) == 0
+    rows = read_summary(tmp_path / "out")
+    assert {m: r["seeds"] for m, r in rows.items() if r["env"] == "maze_a"} == {"HER": "2", "HER eps=0.01": "1"}
 
 
 def test_tasks_follow_the_env_registry(tmp_path):

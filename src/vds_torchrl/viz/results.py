@@ -44,17 +44,8 @@ METHOD_NAMES = {
     ("omega", True): "OMEGA+HER",
 }
 METHOD_ORDER = (
-    "VDS+HER",
-    "VDS-light+HER",
-    "HER",
-    "ALP-GMM+HER",
-    "Covar-GMM+HER",
-    "RIAC+HER",
-    "GoalGAN+HER",
-    "MEGA+HER",
-    "OMEGA+HER",
-    "VDS",
-    "DDPG",
+    *("VDS+HER", "VDS-light+HER", "HER", "ALP-GMM+HER", "Covar-GMM+HER", "RIAC+HER", "GoalGAN+HER"),
+    *("MEGA+HER", "OMEGA+HER", "VDS", "DDPG"),
 )
 # overrides that never define a line: the panel, the seed, the method's own parts and bookkeeping
 IGNORED_OVERRIDES = {
@@ -83,6 +74,7 @@ class Run:
     steps: np.ndarray
     values: np.ndarray
     line: str = ""  # label of the line the run belongs to (set by assign_lines)
+    config: object = None  # the resolved ``.hydra/config.yaml`` (None without Hydra files)
 
 
 @dataclass
@@ -161,6 +153,7 @@ def load_run(run_dir: Path, x: str = "env_steps", metric: str = "eval/success_ra
         print(f"vds-plot: skipping {run_dir}: no {metric!r} against {x!r} in metrics.jsonl", file=sys.stderr)
         return None
     cfg_path = run_dir / ".hydra" / "config.yaml"
+    cfg = None
     if cfg_path.is_file():
         cfg = OmegaConf.load(cfg_path)
         env, env_id = _select(cfg, "env.name"), _select(cfg, "env.id")
@@ -186,6 +179,7 @@ def load_run(run_dir: Path, x: str = "env_steps", metric: str = "eval/success_ra
         overrides=_parse_overrides(run_dir / ".hydra" / "overrides.yaml"),
         steps=steps,
         values=values,
+        config=cfg,
     )
 
 
@@ -233,13 +227,27 @@ def assign_lines(runs: list[Run], line_keys: list[str] | None = None) -> None:
     for task in dict.fromkeys(r.env for r in runs):
         task_runs = [r for r in runs if r.env == task]
         keys = sorted({k for r in task_runs for k in r.overrides if not _ignored(k)})
-        varying = [k for k in keys if len({r.overrides.get(k) for r in task_runs}) > 1]
+        varying = [k for k in keys if len({_resolved(r, k) for r in task_runs}) > 1]
+        # values the untyped runs have: a run that typed one of them is on their line
+        untyped = {k: {_resolved(r, k) for r in task_runs if k not in r.overrides} for k in varying}
         for run in task_runs:
-            extra = [f"{k.rsplit('.', 1)[-1]}={run.overrides[k]}" for k in varying if k in run.overrides]
+            extra = [
+                f"{k.rsplit('.', 1)[-1]}={run.overrides[k]}"
+                for k in varying
+                if k in run.overrides and _resolved(run, k) not in untyped[k]
+            ]
             algo = run.overrides.get("algo")
             if algo not in NAMED_BY_METHOD:
                 extra.insert(0, f"algo={algo}")
             run.line = " ".join([method_name(run.curriculum, run.her), *extra])
+
+
+def _resolved(run: Run, key: str) -> str | None:
+    """What an override set: its value in the run's resolved config, so one restating a default splits no line."""
+    from omegaconf import OmegaConf
+
+    value = None if run.config is None else _select(run.config, key)
+    return run.overrides.get(key) if value is None or OmegaConf.is_config(value) else str(value)
 
 
 def env_title(run: Run) -> str:
