@@ -153,9 +153,8 @@ def load_run(run_dir: Path, x: str = "env_steps", metric: str = "eval/success_ra
         print(f"vds-plot: skipping {run_dir}: no {metric!r} against {x!r} in metrics.jsonl", file=sys.stderr)
         return None
     cfg_path = run_dir / ".hydra" / "config.yaml"
-    cfg = None
-    if cfg_path.is_file():
-        cfg = OmegaConf.load(cfg_path)
+    cfg = OmegaConf.load(cfg_path) if cfg_path.is_file() else None
+    if cfg is not None:
         env, env_id = _select(cfg, "env.name"), _select(cfg, "env.id")
         curriculum, her, seed = _select(cfg, "curriculum.name"), _select(cfg, "algo.her.enabled"), _select(cfg, "seed")
     else:
@@ -217,12 +216,8 @@ def assign_lines(runs: list[Run], line_keys: list[str] | None = None) -> None:
     the line is ``key=value`` of those keys instead, read from each run's ``.hydra/config.yaml``.
     """
     if line_keys:
-        from omegaconf import OmegaConf
-
         for run in runs:
-            cfg_path = run.path / ".hydra" / "config.yaml"
-            cfg = OmegaConf.load(cfg_path) if cfg_path.is_file() else OmegaConf.create({})
-            run.line = " ".join(f"{k.rsplit('.', 1)[-1]}={_select(cfg, k)}" for k in line_keys)
+            run.line = " ".join(f"{k.rsplit('.', 1)[-1]}={_resolved(run, k, typed=False)}" for k in line_keys)
         return
     for task in dict.fromkeys(r.env for r in runs):
         task_runs = [r for r in runs if r.env == task]
@@ -242,12 +237,14 @@ def assign_lines(runs: list[Run], line_keys: list[str] | None = None) -> None:
             run.line = " ".join([method_name(run.curriculum, run.her), *extra])
 
 
-def _resolved(run: Run, key: str) -> str | None:
-    """What an override set: its value in the run's resolved config, so one restating a default splits no line."""
+def _resolved(run: Run, key: str, typed: bool = True) -> str | None:
+    """``key`` in the run's resolved config (a restated default splits no line), else (``typed``) as typed."""
     from omegaconf import OmegaConf
 
     value = None if run.config is None else _select(run.config, key)
-    return run.overrides.get(key) if value is None or OmegaConf.is_config(value) else str(value)
+    if value is None or OmegaConf.is_config(value):
+        return run.overrides.get(key) if typed else None
+    return str(value)
 
 
 def env_title(run: Run) -> str:
