@@ -2,8 +2,8 @@
 # of the update cost, for `trainer.precision=auto` (bf16 on AMX / AVX512-BF16 CPUs). Run it with 8 envs:
 # `vds-train algo=ddpg_her_fast env=fetch_push env.num_envs=8 trainer.precision=auto`.
 # Everything else is mrl's (GELU, orthogonal init, future-only warm-up) but the normaliser, which
-# stays Baselines' (the one its committed 250k runs used) until mrl's is tested on it. How it was
-# chosen and what it reaches: docs/results/backbones/README.md.
+# stays Baselines' (the one its committed 250k runs used): mrl's, tested on the same 2 seeds, also
+# made one of two learn. How it was chosen and what it reaches: docs/results/backbones/README.md.
 defaults:
   - ddpg_her_mrl  # mrl's settings: LayerNorm nets, futureactual HER, warm-up, random steps, polyak
   - _self_

@@ -1,0 +1,12 @@
+- algo=ddpg_her_fast
+- env=fetch_push
+- env.num_envs=8
+- trainer.n_cycles=25
+- trainer.n_epochs=25
+- trainer.precision=auto
+- seed=1
+- algo.normalizer.eps=0.0001
+- algo.normalizer.source=visited
+- resume=auto
+- trainer.progress_bar=False
+- viz.every=0
