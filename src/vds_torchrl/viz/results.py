@@ -217,19 +217,21 @@ def assign_lines(runs: list[Run], line_keys: list[str] | None = None) -> None:
     """
     if line_keys:
         for run in runs:
-            run.line = " ".join(f"{k.rsplit('.', 1)[-1]}={_resolved(run, k, typed=False)}" for k in line_keys)
+            values = [None if run.config is None else _select(run.config, k) for k in line_keys]
+            run.line = " ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in zip(line_keys, values))
         return
     for task in dict.fromkeys(r.env for r in runs):
         task_runs = [r for r in runs if r.env == task]
         keys = sorted({k for r in task_runs for k in r.overrides if not _ignored(k)})
-        varying = [k for k in keys if len({_resolved(r, k) for r in task_runs}) > 1]
+        resolved = {k: [_resolved(r, k) for r in task_runs] for k in keys}
+        varying = [k for k in keys if len(set(resolved[k])) > 1]
         # values the untyped runs have: a run that typed one of them is on their line
-        untyped = {k: {_resolved(r, k) for r in task_runs if k not in r.overrides} for k in varying}
-        for run in task_runs:
+        untyped = {k: {v for r, v in zip(task_runs, resolved[k]) if k not in r.overrides} for k in varying}
+        for i, run in enumerate(task_runs):
             extra = [
                 f"{k.rsplit('.', 1)[-1]}={run.overrides[k]}"
                 for k in varying
-                if k in run.overrides and _resolved(run, k) not in untyped[k]
+                if k in run.overrides and resolved[k][i] not in untyped[k]
             ]
             algo = run.overrides.get("algo")
             if algo not in NAMED_BY_METHOD:
@@ -237,14 +239,12 @@ def assign_lines(runs: list[Run], line_keys: list[str] | None = None) -> None:
             run.line = " ".join([method_name(run.curriculum, run.her), *extra])
 
 
-def _resolved(run: Run, key: str, typed: bool = True) -> str | None:
-    """``key`` in the run's resolved config (a restated default splits no line), else (``typed``) as typed."""
+def _resolved(run: Run, key: str) -> str | None:
+    """``key`` in the run's resolved config (so a restated default splits no line), else as typed."""
     from omegaconf import OmegaConf
 
     value = None if run.config is None else _select(run.config, key)
-    if value is None or OmegaConf.is_config(value):
-        return run.overrides.get(key) if typed else None
-    return str(value)
+    return run.overrides.get(key) if value is None or OmegaConf.is_config(value) else str(value)
 
 
 def env_title(run: Run) -> str:
