@@ -87,8 +87,8 @@ STAGES.register(
         ),
         figures_every=33,
         notes=(
-            "VDS is `vds_light`: a paper-preset (`vds`) maze run of 100k steps takes ~3 h on one core here "
-            "(45 CPU-hours for its 15 runs) against 26-81 min (median 38) for `vds_light`.",
+            "VDS is `vds_light`: a paper-preset (`vds`) maze run of 100k steps takes ~3.5-4 h on one core here "
+            "(~55 CPU-hours for its 15 runs) against 26-81 min (median 38) for `vds_light`.",
         ),
     ),
 )

@@ -10,7 +10,7 @@ defaults:
 partition: null  # sbatch --partition; null: the cluster's default partition
 account: null  # sbatch --account
 qos: null  # sbatch --qos
-timeout_min: 480  # sbatch --time in minutes: 50 epochs of a Fetch task take ~40-60 min on 2 CPU cores (docs/reproducing.md)
+timeout_min: 720  # sbatch --time in minutes: a run takes ~1.1-2 h (HER) to ~9.5-10.5 h (paper-preset VDS, Fetch/Hand) on one CPU core (docs/reproducing.md)
 cpus_per_task: 2  # sbatch --cpus-per-task: the paper's setting is 1 CPU + 2 in-process envs per run
 gpus_per_task: null  # sbatch --gpus-per-task; 1 with device=auto puts the networks and the replay buffer on the GPU
 gpus_per_node: null  # sbatch --gpus-per-node (alternative to gpus_per_task)
