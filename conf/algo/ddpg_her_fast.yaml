@@ -3,7 +3,9 @@
 # `vds-train algo=ddpg_her_fast env=fetch_push env.num_envs=8 trainer.precision=auto`.
 # Everything else is mrl's (GELU, orthogonal init, future-only warm-up) but the normaliser, which
 # stays Baselines' (the one its committed 250k runs used): mrl's, tested on the same 2 seeds, also
-# made one of two learn. How it was chosen and what it reaches: docs/results/backbones/README.md.
+# made one of two learn. Its normaliser samples (normalizer.source=her_samples) follow the 2:2:1 split
+# from the start, also during the future-only warm-up, where the training batches are all future goals
+# (Baselines' normaliser follows the training split). How it was chosen and what it reaches: docs/results/backbones/README.md.
 defaults:
   - ddpg_her_mrl  # mrl's settings: LayerNorm nets, futureactual HER, warm-up, random steps, polyak
   - _self_

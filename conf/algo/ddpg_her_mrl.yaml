@@ -11,9 +11,12 @@
 #   = 20,000 transitions; set trainer.n_cycles to change it)
 # - HER: mrl draws the future/actual/original split by a multinomial per batch, ours by a uniform
 #   draw per transition (same law); mrl uses only future goals for its first 25,000 env steps
-#   (future_warm_up; ours counts stored transitions: the same until the buffer wraps); actual goals
+#   (future_warm_up, counted in env steps taken; ours counts stored transitions, so the switch comes
+#   up to one cycle later: 25,200 stored against mrl's step 25,008); actual goals
 #   are the desired goal of a uniform stored episode (mrl: of a uniform stored transition, the same law for
-#   equal-length episodes; both may pick the transition's own episode); future offsets are uniform
+#   equal-length episodes; both may pick the transition's own episode); with a curriculum ours is the
+#   curriculum's goal (the one stored), mrl's the env's own desired goal, kept beside the pursued one
+#   (the same with curriculum=uniform); future offsets are uniform
 #   over t+1..T (mrl rounds u * steps_left, which halves the weight of the two ends)
 # - normaliser: as mrl's, from every visited (observation, desired goal) state of the new episodes
 #   (normalizer.source=visited), but once per cycle, not per step; std floor max(std, 1e-4) against
