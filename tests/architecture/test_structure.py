@@ -125,3 +125,20 @@ def test_reading_run_folders_does_not_import_torch(tmp_path) -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[0.5] False"
+
+
+def test_every_cited_spec_section_is_in_docs_spec() -> None:
+    """Configs and docs cite the spec as "SPEC section N": each N must be a section of docs/spec.md."""
+    import re
+
+    root = Path(__file__).resolve().parents[2]
+    sections = set(re.findall(r"^## (\d+)\. ", (root / "docs" / "spec.md").read_text(), flags=re.MULTILINE))
+    files = [*root.glob("conf/**/*.yaml"), *root.glob("docs/**/*.md"), *root.glob("src/**/*.py"), root / "README.md"]
+    cited = {
+        (str(path.relative_to(root)), number)
+        for path in files
+        for number in re.findall(r"SPEC sections? (\d+)", path.read_text())
+    }
+    assert cited, "no SPEC citation found: the glob paths are wrong"
+    missing = sorted((path, number) for path, number in cited if number not in sections)
+    assert not missing, f"cited SPEC sections absent from docs/spec.md: {missing}"
