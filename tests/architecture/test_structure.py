@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -129,8 +130,6 @@ def test_reading_run_folders_does_not_import_torch(tmp_path) -> None:
 
 def test_every_cited_spec_section_is_in_docs_spec() -> None:
     """Configs and docs cite the spec as "SPEC section N": each N must be a section of docs/spec.md."""
-    import re
-
     root = Path(__file__).resolve().parents[2]
     sections = set(re.findall(r"^## (\d+)\. ", (root / "docs" / "spec.md").read_text(), flags=re.MULTILINE))
     files = [*root.glob("conf/**/*.yaml"), *root.glob("docs/**/*.md"), *root.glob("src/**/*.py"), root / "README.md"]
