@@ -141,6 +141,7 @@ STAGES.register(
     Stage(
         "Ant U-maze: VDS+HER, HER and GoalGAN, 300k env steps (issue 16)",
         (("experiment=paper_ant", "env=ant_umaze", "curriculum=vds_light,uniform,goal_gan", "seed=0,1"),),
+        plot_args=("--max-steps", "300000"),  # the VDS-light runs were extended past it (to 310k, stopped)
         figures_every=10,
         notes=("VDS is `vds_light`; T = 500, Baselines' updates per env step (conf/experiment/paper_ant.yaml).",),
     ),

@@ -300,3 +300,29 @@ def test_lines_vary_per_task_and_name_algo_presets(tmp_path):
     make_run(root, "maze_c", "uniform", 0, [0.1, 0.2], steps=[1000, 2000], overrides=["algo=sac_her"])
     assert pr.main([str(root), "--out", str(tmp_path / "out2"), "--stats-reps", "50"]) == 0
     assert "HER algo=sac_her" in (tmp_path / "out2" / "summary.csv").read_text()
+
+
+def test_an_extended_run_stays_on_its_line_and_max_steps_cuts_the_curves(tmp_path, capsys):
+    """The Ant stage's case: one method's runs resumed with a larger ``trainer.n_epochs`` went past the others.
+    The budget splits no line (it changes no point of the curve), and ``--max-steps`` compares every
+    method at the stage's budget; without it the table says the finals are at different steps."""
+    root = tmp_path / "sweep"
+    for seed in (0, 1):
+        make_run(root, "maze_a", "uniform", seed, [0.1, 0.2], steps=[1000, 2000])
+        extended = ["trainer.n_epochs=100"] * (seed == 0)  # seed 1 extended from the yaml's budget too
+        make_run(root, "maze_a", "vds", seed, [0.3, 0.4, 0.9], steps=[1000, 2000, 3000], overrides=extended)
+    assert pr.main([str(root), "--out", str(tmp_path / "all"), "--stats-reps", "50"]) == 0
+    rows = read_summary(tmp_path / "all")
+    assert set(rows) == {"VDS+HER", "HER"} and rows["VDS+HER"]["seeds"] == "2"
+    assert rows["VDS+HER"]["final_env_steps"] == "3000"
+    assert "different env_steps" in (tmp_path / "all" / "summary.md").read_text()
+    assert pr.main([str(root), "--out", str(tmp_path / "cut"), "--max-steps", "2000", "--stats-reps", "50"]) == 0
+    rows = read_summary(tmp_path / "cut")
+    assert rows["VDS+HER"]["final_env_steps"] == "2000" and float(rows["VDS+HER"]["final_success"]) == pytest.approx(
+        0.4
+    )
+    md = (tmp_path / "cut" / "summary.md").read_text()
+    assert "Curves cut at 2,000 env_steps" in md and "different env_steps" not in md
+    capsys.readouterr()
+    assert pr.main([str(root), "--out", str(tmp_path / "bad"), "--max-steps", "0"]) == 2
+    assert capsys.readouterr().err.strip() == "vds-plot: --max-steps must be >= 1, got 0"

@@ -155,6 +155,26 @@ def test_unequal_seed_counts_and_a_single_seed():
     assert [r["seeds"] for r in stats.aggregates] == [3, 1]
 
 
+def test_a_method_run_on_one_task_has_no_aggregate_row():
+    """The fetch stage's case: HER on two tasks, VDS on one. VDS's aggregate would repeat its task row
+    under another name, and P(VDS > HER) of HER's aggregate would be the one shared task's P."""
+    runs = [
+        scores("push", "VDS+HER", [0.9, 0.95, 0.99]),
+        scores("push", "HER", [0.3, 0.5, 0.7]),
+        scores("pick", "HER", [0.4, 0.5, 0.6]),
+    ]
+    stats = st.compute_statistics(runs, reps=REPS)
+    assert (st.AGGREGATE, "VDS+HER") not in stats.values
+    assert [r["method"] for r in stats.aggregates] == ["HER"]
+    her = stats.values[(st.AGGREGATE, "HER")]
+    assert her["iqm"] == pytest.approx(trim_mean([0.3, 0.5, 0.7, 0.4, 0.5, 0.6], 0.25))  # over both of its tasks
+    assert her["p_improvement"] is None and her["auc_p_improvement"] is None
+    assert stats.values[("push", "HER")]["p_improvement"] == pytest.approx(1.0)  # the task row keeps its P
+    assert any("no aggregate of VDS+HER" in n and "push" in n for n in stats.notes)
+    rows = st.with_statistics([{"env": "push", "method": "VDS+HER"}], stats)
+    assert [(r["env"], r["method"]) for r in rows] == [("push", "VDS+HER"), (st.AGGREGATE, "HER")]
+
+
 def test_reproducible_and_the_global_rng_untouched():
     runs = [scores("maze_a", "VDS+HER", [0.1, 0.5, 0.6, 0.9]), scores("maze_a", "HER", [0.2, 0.4, 0.7])]
     np.random.seed(123)

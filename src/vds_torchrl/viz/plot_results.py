@@ -122,6 +122,7 @@ def write_tables(
     ci: float,
     smooth: int = 1,
     stats: Statistics | None = None,
+    max_steps: int | None = None,
 ) -> list[Path]:
     """``summary.csv``, ``summary.md`` and ``curves.csv``; returns their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -132,7 +133,7 @@ def write_tables(
         w.writeheader()
         for row in rows:
             w.writerow({k: ("" if v is None else v) for k, v in row.items()})
-    paths[1].write_text(markdown_table(rows, thresholds, metric, ci, smooth, stats))
+    paths[1].write_text(markdown_table(rows, thresholds, metric, ci, smooth, stats, max_steps))
     with paths[2].open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["env", "method", "env_steps", "mean", "ci_low", "ci_high", "n_runs"])
@@ -149,6 +150,7 @@ def markdown_table(
     ci: float = 95.0,
     smooth: int = 1,
     stats: Statistics | None = None,
+    max_steps: int | None = None,
 ) -> str:
     """The summary as a GitHub markdown table; with ``stats`` (rows from ``with_statistics``), their columns too."""
     head = ["task", "method", "seeds", f"final {metric} [{ci:g}% CI]", "AUC", *(f"steps to {t:g}" for t in thresholds)]
@@ -177,6 +179,8 @@ def markdown_table(
         "env_steps divided by the step range; steps to x: first env_steps where the mean curve is >= x "
         "(— : never)."
     ]
+    if max_steps is not None:
+        notes.append(f"Curves cut at {max_steps:,} env_steps (--max-steps): later evaluations are not used.")
     if smooth > 1:
         notes.append(f"Each run's curve is a trailing mean over {smooth} evaluations before seeds are aggregated.")
     notes += unequal_budget_notes(rows) + single_seed_notes(rows)
@@ -189,8 +193,8 @@ def markdown_table(
                 if ref
                 else ""
             )
-            + f"{AGGREGATE}: over all tasks, one score matrix [seeds, tasks] per method"
-            + (" (P: over the tasks both methods were run on)." if ref else ".")
+            + f"{AGGREGATE}: per method run on two or more tasks, one score matrix [seeds, tasks] over them"
+            + (" (P: over the tasks both methods were run on, when they share two or more)." if ref else ".")
         )
         notes += [f"{n[0].upper()}{n[1:]}." for n in stats.notes]
     return "\n".join(lines) + "\n\n" + "\n".join(notes) + "\n"
@@ -310,6 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="skip the rliable statistics: no IQM / P(improvement) columns, no aggregate rows, no profile",
     )
+    p.add_argument("--max-steps", type=int, metavar="X", help="drop evaluations past X (a budget some runs went past)")
     p.add_argument(
         "--smooth",
         type=int,
@@ -336,12 +341,15 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
-    if args.smooth < 1:
-        print(f"vds-plot: --smooth must be >= 1, got {args.smooth}", file=sys.stderr)
-        return 2
-    if args.stats_reps < 1:
-        print(f"vds-plot: --stats-reps must be >= 1, got {args.stats_reps}", file=sys.stderr)
-        return 2
+    for flag, value in (("--smooth", args.smooth), ("--stats-reps", args.stats_reps), ("--max-steps", args.max_steps)):
+        if value is not None and value < 1:
+            print(f"vds-plot: {flag} must be >= 1, got {value}", file=sys.stderr)
+            return 2
+    for run in runs:
+        if args.max_steps is not None:
+            keep = run.steps <= args.max_steps
+            run.steps, run.values = run.steps[keep], run.values[keep]
+    runs = [r for r in runs if len(r.steps)]  # a run that starts past --max-steps has nothing left
     for run in runs:
         run.values = trailing_mean(run.values, args.smooth)
     assign_lines(runs, args.line)
@@ -378,9 +386,9 @@ def main(argv: list[str] | None = None) -> int:
             args.boot_seed,
             args.metric,
         )
-    written += write_tables(rows, curves, out_dir, thresholds, args.metric, args.ci, args.smooth, stats)
+    written += write_tables(rows, curves, out_dir, thresholds, args.metric, args.ci, args.smooth, stats, args.max_steps)
     print(f"vds-plot: {len(runs)} runs, {len(curves)} curves in {len({c.env for c in curves})} panels")
-    print(markdown_table(rows, thresholds, args.metric, args.ci, args.smooth, stats))
+    print(markdown_table(rows, thresholds, args.metric, args.ci, args.smooth, stats, args.max_steps))
     for path in written:
         print(f"vds-plot: wrote {path}")
     return 0

@@ -51,6 +51,7 @@ METHOD_ORDER = (
 IGNORED_OVERRIDES = {
     *("seed", "env", "experiment", "debug", "logger", "curriculum", "algo", "algo.her.enabled", "curriculum.name"),
     *("device", "resume", "trainer.progress_bar", "trainer.num_threads", "trainer.checkpoint_every"),
+    "trainer.n_epochs",  # a budget: a run extended past it (resume) learns the same curve to there
 }
 # viz.*: figures restore every RNG stream they touch, so they cannot change a curve
 IGNORED_PREFIXES = ("hydra.", "hydra/", "logger.", "env.", "viz.")

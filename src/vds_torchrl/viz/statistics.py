@@ -15,10 +15,12 @@ trapezoid area of the run's curve over the step range), the same definitions as
 * a performance profile (fraction of runs whose final score exceeds tau) with CI bands.
 
 Rows: one per task x method, and, when the sweep has several tasks, one ``aggregate`` row
-per method over the score matrix [runs, tasks] of the tasks it was run on. rliable needs the
+per method run on two or more tasks, over the score matrix [runs, tasks] of those tasks (a
+method run on one task has no aggregate row: it would repeat that task's). rliable needs the
 same run count on every task of a matrix: a method with unequal seed counts keeps, on every
 task, its first ``k`` runs by seed (``k`` the smallest count; noted in the table). P(ref > X)
-of an aggregate uses the tasks both methods have. The reference's own P column is empty.
+of an aggregate uses the tasks both methods have, and is empty when they share only one.
+The reference's own P column is empty.
 
 rliable draws its bootstrap indices from numpy's global RNG: every estimate reseeds it with
 the same ``seed`` (so a number does not depend on which other methods are in the sweep) and
@@ -208,6 +210,9 @@ def compute_statistics(
         members = [by_key[(t, method)] for t in tasks if (t, method) in by_key]
         k = min(len(m.seeds) for m in members)
         names = ", ".join(titles.get(m.task, m.task) for m in members)
+        if len(members) < 2:  # its aggregate would repeat its one task's row under another name
+            notes.append(f"no aggregate of {method}: it was run on one task ({names})")
+            continue
         if len(members) < len(tasks):
             n = len(members)
             notes.append(f"aggregate of {method}: over the {n} task{'s' * (n > 1)} it was run on ({names})")
@@ -219,7 +224,7 @@ def compute_statistics(
             p = None
             if ref is not None and method != ref:
                 both = [t for t in tasks if (t, method) in by_key and (t, ref) in by_key]
-                if both:
+                if len(both) > 1:  # over one shared task it is that task's P; the aggregate leaves it empty
                     ref_m = score_matrix([by_key[(t, ref)] for t in both], score)
                     x_m = score_matrix([by_key[(t, method)] for t in both], score)
                     p = probability_of_improvement(ref_m, x_m, reps, ci, seed)
