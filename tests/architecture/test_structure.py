@@ -128,6 +128,26 @@ def test_reading_run_folders_does_not_import_torch(tmp_path) -> None:
     assert out.stdout.strip() == "[0.5] False"
 
 
+# "SPEC section 8", "SPEC sections 7-10", "SPEC sections 3, 7 and 8"
+SPEC_CITATION = r"SPEC sections? (\d+(?:\s*(?:-|–|,|and)\s*\d+)*)"
+
+
+def cited_sections(citation: str) -> list[str]:
+    """Every section number of one citation, a range expanded ("7-10": 7, 8, 9, 10)."""
+    numbers = []
+    for part in re.split(r"\s*(?:,|and)\s*", citation):
+        bounds = re.split(r"\s*[-–]\s*", part)
+        numbers += [str(n) for n in range(int(bounds[0]), int(bounds[-1]) + 1)]
+    return numbers
+
+
+def test_spec_citations_are_parsed_whole() -> None:
+    assert [cited_sections(c) for c in re.findall(SPEC_CITATION, "SPEC sections 7-10; SPEC section 3, 8 and 2")] == [
+        ["7", "8", "9", "10"],
+        ["3", "8", "2"],
+    ]
+
+
 def test_every_cited_spec_section_is_in_docs_spec() -> None:
     """Configs and docs cite the spec as "SPEC section N": each N must be a section of docs/spec.md."""
     root = Path(__file__).resolve().parents[2]
@@ -136,7 +156,8 @@ def test_every_cited_spec_section_is_in_docs_spec() -> None:
     cited = {
         (str(path.relative_to(root)), number)
         for path in files
-        for number in re.findall(r"SPEC sections? (\d+)", path.read_text())
+        for citation in re.findall(SPEC_CITATION, path.read_text())
+        for number in cited_sections(citation)
     }
     assert cited, "no SPEC citation found: the glob paths are wrong"
     missing = sorted((path, number) for path, number in cited if number not in sections)
