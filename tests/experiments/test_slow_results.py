@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from vds_torchrl import reproduce
+from vds_torchrl import reproduce, stages
 
 RESULTS = Path(__file__).parents[2] / "docs" / "results"
 
@@ -28,7 +28,7 @@ def test_curriculum_zoo_page_has_every_curriculum_at_three_seeds():
     assert reproduce.main(["curricula", "--results", str(RESULTS)]) == 0
     rows = _summary("curricula")
     for maze in ("maze_a", "maze_b"):
-        for curriculum in reproduce.ZOO.split(","):
+        for curriculum in stages.ZOO.split(","):
             assert int(rows[(maze, curriculum)]["seeds"]) == 3, (maze, curriculum)
             assert int(float(rows[(maze, curriculum)]["final_env_steps"])) == 50_000
     assert (RESULTS / "curricula" / "plots" / "performance_profile.png").is_file()
@@ -61,3 +61,16 @@ def test_backbones_page_fast_preset_reaches_0_8_on_fetch_push_by_250k():
     for line, (seeds, steps) in want.items():
         assert (int(rows[line]["seeds"]), int(float(rows[line]["final_env_steps"]))) == (seeds, steps), line
     assert float(rows[("fetch_push", "HER algo=ddpg_her_fast")]["final_success"]) >= 0.8
+
+
+@pytest.mark.slow
+def test_hand_page_has_both_methods_at_three_seeds_to_500k():
+    """The paper's Hand panels, two of its tasks (``vds-reproduce hand``): VDS-light and HER at 3 seeds to 500k,
+    with the statistics; the claim itself is judged on docs/results/README.md, not asserted here."""
+    assert reproduce.main(["hand", "--results", str(RESULTS)]) == 0
+    rows = _summary("hand")
+    for env in ("hand_manipulate_block_rotate_z", "hand_manipulate_egg_rotate"):
+        for curriculum in ("vds_light", "uniform"):
+            assert int(rows[(env, curriculum)]["seeds"]) == 3, (env, curriculum)
+            assert int(float(rows[(env, curriculum)]["final_env_steps"])) == 500_000
+    assert (RESULTS / "hand" / "plots" / "performance_profile.png").is_file()
