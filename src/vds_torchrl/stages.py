@@ -15,6 +15,7 @@ GMM_TEACHERS = "alp_gmm,covar_gmm,riac"  # the paper's Section 5.2 baselines: 5 
 OTHERS = "goal_gan,mega,omega"  # 3 seeds (the minimum)
 MAZES = ("experiment=paper_baselines", "env=maze_a,maze_b,maze_c")
 EPOCHS_500K = "trainer.n_epochs=100"  # Fetch: 50 cycles x 2 envs x 50 steps = 5k env steps per epoch
+VDS_LIGHT_ON_ROBOTICS = "VDS is `vds_light`: the paper preset's epoch is ~10x HER's here (benchmarks/vds_overhead.py)."
 
 
 @dataclass(frozen=True)
@@ -77,7 +78,7 @@ STAGES.register(
             ),
         ),
         plot_args=("--smooth", "5"),
-        notes=("VDS is `vds_light`: the paper preset's epoch is ~10x HER's here (benchmarks/vds_overhead.py).",),
+        notes=(VDS_LIGHT_ON_ROBOTICS,),
     ),
 )
 # FetchPush with 8 envs: 25 cycles x 8 envs x 50 steps = 10k env steps per epoch, 25 epochs = 250k
@@ -133,6 +134,6 @@ STAGES.register(
             ),
         ),
         plot_args=("--smooth", "5"),
-        notes=("VDS is `vds_light`: the paper preset's epoch is ~10x HER's here (benchmarks/vds_overhead.py).",),
+        notes=(VDS_LIGHT_ON_ROBOTICS,),
     ),
 )

@@ -318,9 +318,8 @@ def test_an_extended_run_stays_on_its_line_and_max_steps_cuts_the_curves(tmp_pat
     assert "different env_steps" in (tmp_path / "all" / "summary.md").read_text()
     assert pr.main([str(root), "--out", str(tmp_path / "cut"), "--max-steps", "2000", "--stats-reps", "50"]) == 0
     rows = read_summary(tmp_path / "cut")
-    assert rows["VDS+HER"]["final_env_steps"] == "2000" and float(rows["VDS+HER"]["final_success"]) == pytest.approx(
-        0.4
-    )
+    assert rows["VDS+HER"]["final_env_steps"] == "2000"
+    assert float(rows["VDS+HER"]["final_success"]) == pytest.approx(0.4)
     md = (tmp_path / "cut" / "summary.md").read_text()
     assert "Curves cut at 2,000 env_steps" in md and "different env_steps" not in md
     capsys.readouterr()

@@ -345,11 +345,11 @@ def main(argv: list[str] | None = None) -> int:
         if value is not None and value < 1:
             print(f"vds-plot: {flag} must be >= 1, got {value}", file=sys.stderr)
             return 2
-    for run in runs:
-        if args.max_steps is not None:
+    if args.max_steps is not None:
+        for run in runs:
             keep = run.steps <= args.max_steps
             run.steps, run.values = run.steps[keep], run.values[keep]
-    runs = [r for r in runs if len(r.steps)]  # a run that starts past --max-steps has nothing left
+        runs = [r for r in runs if len(r.steps)]  # a run that starts past --max-steps has nothing left
     for run in runs:
         run.values = trailing_mean(run.values, args.smooth)
     assign_lines(runs, args.line)

@@ -220,14 +220,13 @@ def compute_statistics(
             counts = ", ".join(f"{titles.get(m.task, m.task)} {len(m.seeds)}" for m in members)
             notes.append(f"aggregate of {method}: the first {k} seeds of each task (seeds per task: {counts})")
         row = stats.values[(AGGREGATE, method)] = dict.fromkeys(STAT_FIELDS)
+        both = [] if ref is None or method == ref else [m.task for m in members if (m.task, ref) in by_key]
         for prefix, score in SCORES.items():
             p = None
-            if ref is not None and method != ref:
-                both = [t for t in tasks if (t, method) in by_key and (t, ref) in by_key]
-                if len(both) > 1:  # over one shared task it is that task's P; the aggregate leaves it empty
-                    ref_m = score_matrix([by_key[(t, ref)] for t in both], score)
-                    x_m = score_matrix([by_key[(t, method)] for t in both], score)
-                    p = probability_of_improvement(ref_m, x_m, reps, ci, seed)
+            if len(both) > 1:  # over one shared task it is that task's P; the aggregate leaves it empty
+                ref_m = score_matrix([by_key[(t, ref)] for t in both], score)
+                x_m = score_matrix([by_key[(t, method)] for t in both], score)
+                p = probability_of_improvement(ref_m, x_m, reps, ci, seed)
             _fill(row, prefix, interval_estimates(score_matrix(members, score), reps, ci, seed), p)
         seed_lists = {" ".join("?" if s is None else str(s) for s in m.seeds[:k]) for m in members}
         stats.aggregates.append(
