@@ -38,6 +38,7 @@ from pathlib import Path
 from vds_torchrl.errors import ConfigError
 from vds_torchrl.metrics_file import read_metric_rows
 from vds_torchrl.stages import STAGES, Stage
+from vds_torchrl.viz.results import env_title, line_sort_key, method_name, task_sort_key
 
 
 def train_command(sweep: tuple[str, ...], runs: Path, jobs: int, extra: list[str], figures_every: int) -> list[str]:
@@ -146,6 +147,47 @@ def frontier_table(runs: Path) -> str:
     return "\n".join(lines)
 
 
+#: a stage's final evaluations (:func:`vds_torchrl.trainers.evaluate.evaluate_finished_runs`), in its folder
+FINAL_EVAL_FILE = "final_eval.json"
+
+
+def final_eval_table(path: Path, episodes: int) -> str:
+    """The stage's final policies on the same uniform goals (``final_eval.json``), one row per task and method.
+
+    Each run counts once, at the last epoch it was evaluated at; entries with fewer episodes are left out.
+    """
+    entries = json.loads(path.read_text()) if path.is_file() else []
+    latest: dict[str, dict] = {}  # checkpoint -> its entry at the highest epoch
+    for e in entries:
+        if e["episodes"] >= episodes and e["epoch"] >= latest.get(e["checkpoint"], {"epoch": -1})["epoch"]:
+            latest[e["checkpoint"]] = e
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for e in latest.values():
+        folder = Path(e["checkpoint"]).parts[-3]  # runs/<env>/<folder>/seed=<n>/checkpoint.pt
+        same = folder == e["curriculum"]  # the fetch layout; backbones name the folder <algo>_<curriculum>
+        label = method_name(e["curriculum"], e.get("her", True)) if same else folder
+        groups.setdefault((e["env"], label), []).append(e)
+    if not groups:
+        return ""
+    lines = [
+        f"Final policies on {episodes} uniform goals per run (`vds-eval --episodes {episodes} --seed 0`: the same "
+        "goals for every run, at each finished run's last epoch; `final_eval.json`). Met at start: the share of "
+        "goals met before any action (the do-nothing floor).",
+        "",
+        "| task | method | seeds | env steps | success per seed | mean | met at start |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for (env, label), runs in sorted(groups.items(), key=lambda kv: (task_sort_key(kv[0][0]), line_sort_key(kv[0][1]))):
+        runs.sort(key=lambda e: e["seed"])
+        steps = sorted({e["env_steps"] for e in runs})
+        per_seed = ", ".join(f"{e['seed']}: {e['eval/success_rate']:.3f}" for e in runs)
+        mean = statistics.fmean(e["eval/success_rate"] for e in runs)
+        floor = statistics.fmean(e["eval/success_at_start"] for e in runs)
+        cells = [env_title(env), label, len(runs), str(steps[0]) if len(steps) == 1 else f"{steps[0]}-{steps[-1]}"]
+        lines.append("| " + " | ".join(map(str, [*cells, per_seed, f"{mean:.3f}", f"{floor:.3f}"])) + " |")
+    return "\n".join(lines)
+
+
 def update_readme(readme: Path, stage: str, section: str) -> None:
     """Replace the stage's marked block of ``readme`` (append a new section if it has none).
 
@@ -174,6 +216,10 @@ def section_text(stage: str, spec: Stage, plots: Path, figures: list[Path], hour
     lines += [*spec.notes, f"Compute so far: {hours:.1f} CPU-hours (sum of epoch wall times).", "", summary, ""]
     frontier = frontier_table(plots.parent / "runs")
     lines += [frontier, ""] if frontier else []
+    final = (
+        final_eval_table(plots.parent / FINAL_EVAL_FILE, spec.final_eval_episodes) if spec.final_eval_episodes else ""
+    )
+    lines += [final, ""] if final else []
     curves = sorted(p.relative_to(root).as_posix() for p in plots.glob("*.png"))
     lines += [f"![{Path(c).stem}]({c})" for c in curves]
     if figures:
@@ -193,6 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("stage", help=f"results stage: one of {', '.join(STAGES.names())}")
     p.add_argument("--jobs", type=int, default=2, help="runs at a time (default 2: one per core)")
     p.add_argument("--no-train", action="store_true", help="only regenerate the page from the runs on disk")
+    p.add_argument(
+        "--no-eval", action="store_true", help="skip the final evaluation of finished runs that have none yet"
+    )
     p.add_argument("--override", action="append", default=[], help="vds-train override for every run (repeatable)")
     p.add_argument("--results", type=Path, default=Path("docs/results"), help="results root (default docs/results)")
     p.add_argument("--stats-reps", type=int, default=2000, help="bootstrap resamples of the statistics")
@@ -250,6 +299,11 @@ def main(argv: list[str] | None = None) -> int:
     if not runs.exists():
         print(f"vds-reproduce: error: no runs in {runs}; run without --no-train first", file=sys.stderr)
         return 2
+    if spec.final_eval_episodes and not args.no_eval:
+        from vds_torchrl.trainers.evaluate import evaluate_finished_runs  # torch: not needed to redraw a page
+
+        for failure in evaluate_finished_runs(runs, out / FINAL_EVAL_FILE, spec.final_eval_episodes):
+            print(f"vds-reproduce: final evaluation failed: {failure}", file=sys.stderr, flush=True)
     from vds_torchrl.viz.plot_results import main as plot_main
 
     for sweep in failed:  # said before plotting, so that a failed plot does not hide them

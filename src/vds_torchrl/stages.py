@@ -27,6 +27,7 @@ class Stage:
     plot_args: tuple[str, ...] = ()  # extra vds-plot arguments
     figures_every: int = 0  # viz.every of the runs (0: no goal-space figures)
     notes: tuple[str, ...] = field(default_factory=tuple)  # printed above the table
+    final_eval_episodes: int = 0  # > 0: every finished run's last policy on this many uniform goals (vds-eval)
 
 
 STAGES: Registry[Stage] = Registry("stage", "stage")
@@ -79,6 +80,7 @@ STAGES.register(
         ),
         plot_args=("--smooth", "5"),
         notes=(VDS_LIGHT_ON_ROBOTICS,),
+        final_eval_episodes=500,  # 20 episodes per epoch move in steps of 0.05: the final comparison wants more
     ),
 )
 # FetchPush with 8 envs: 25 cycles x 8 envs x 50 steps = 10k env steps per epoch, 25 epochs = 250k
@@ -135,5 +137,6 @@ STAGES.register(
         ),
         plot_args=("--smooth", "5"),
         notes=(VDS_LIGHT_ON_ROBOTICS,),
+        final_eval_episodes=500,
     ),
 )

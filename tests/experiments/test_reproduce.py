@@ -182,3 +182,72 @@ def test_the_frontier_table_reads_each_runs_last_report(tmp_path):
         "| vds_light / maze_a / 10 | 2 | 25 | 0.50 | 0.50 | 1.40 | 0.90 | 0.90 | nan |",
     ]
     assert reproduce.frontier_table(tmp_path / "nothing") == ""
+
+
+def test_finished_runs_get_one_final_evaluation_that_a_clone_keeps(tmp_path, monkeypatch):
+    """A stage with ``final_eval_episodes`` evaluates each finished run once (a second call evaluates
+    nothing), again at its new last epoch when extended (the old entry stays), never an unfinished
+    run, and a clone without checkpoints keeps every entry and the page's table."""
+    from vds_torchrl.trainers import evaluate
+
+    stages = Registry("stage", "stage")
+    sweep = tuple(o for o in TINY_SWEEP if not o.startswith("seed=")) + ("seed=0",)
+    stages.register("ev", reproduce.Stage("Final evals", (sweep,), final_eval_episodes=3))
+    monkeypatch.setattr(reproduce, "STAGES", stages)
+    calls = []
+    real = evaluate.evaluate_checkpoint
+    monkeypatch.setattr(evaluate, "evaluate_checkpoint", lambda *a, **k: calls.append(a[0]) or real(*a, **k))
+    args = ["ev", "--jobs", "1", "--results", str(tmp_path), "--stats-reps", "20"]
+    assert reproduce.main(args) == 0
+    out = tmp_path / "ev" / reproduce.FINAL_EVAL_FILE
+    entries = json.loads(out.read_text())
+    assert len(calls) == 2 and {(e["curriculum"], e["epoch"], e["episodes"]) for e in entries} == {
+        ("uniform", 2, 4),  # 3 episodes asked, rounded up to whole rounds of the 2 envs
+        ("vds_light", 2, 4),
+    }
+    assert {e["checkpoint"] for e in entries} == {
+        f"runs/maze_a/{c}/seed=0/checkpoint.pt" for c in ("uniform", "vds_light")
+    }
+    assert reproduce.main(args) == 0 and len(calls) == 2  # nothing new to evaluate
+    # extended by one epoch: evaluated again at epoch 3; an unfinished run (n_epochs above its metrics) is not
+    assert reproduce.main([*args, "--override", "trainer.n_epochs=3"]) == 0 and len(calls) == 4
+    assert sorted(e["epoch"] for e in json.loads(out.read_text())) == [2, 2, 3, 3]
+    config = tmp_path / "ev/runs/maze_a/uniform/seed=0/.hydra/config.yaml"
+    config.write_text(config.read_text().replace("n_epochs: 3", "n_epochs: 4"))
+    assert reproduce.main([*args, "--no-train"]) == 0 and len(calls) == 4
+    text = (tmp_path / "README.md").read_text()
+    for ckpt in (tmp_path / "ev" / "runs").glob("**/checkpoint.pt"):  # a clean clone has no checkpoints
+        ckpt.unlink()
+    assert reproduce.main([*args, "--no-train"]) == 0 and len(calls) == 4
+    assert len(json.loads(out.read_text())) == 4 and (tmp_path / "README.md").read_text() == text
+    steps = {e["env_steps"] for e in json.loads(out.read_text()) if e["epoch"] == 3}.pop()  # the last epoch's
+    assert f"| MazeA | HER | 1 | {steps} |" in text and f"| MazeA | VDS-light+HER | 1 | {steps} |" in text
+
+
+def test_the_final_eval_table_takes_each_runs_last_epoch(tmp_path):
+    def entry(curriculum, seed, epoch, success, episodes=500, folder=None):
+        folder = folder or curriculum
+        return {
+            "checkpoint": f"runs/fetch_push/{folder}/seed={seed}/checkpoint.pt",
+            **{"env": "fetch_push", "curriculum": curriculum, "seed": seed, "epoch": epoch},
+            **{"env_steps": 5000 * epoch, "episodes": episodes, "eval_seed": 0},
+            **{"eval/success_rate": success, "eval/success_at_start": 0.066},
+        }
+
+    entries = [
+        entry("uniform", 1, 100, 0.25),
+        entry("uniform", 0, 50, 0.9),  # seed 0's older evaluation: replaced by its epoch 100
+        entry("uniform", 0, 100, 0.5),
+        entry("uniform", 2, 100, 0.1, episodes=20),  # fewer episodes than the stage asks: left out
+        entry("vds_light", 0, 100, 1.0),
+        entry("uniform", 0, 25, 0.8, folder="ddpg_her_fast_uniform"),  # the backbones layout
+    ]
+    path = tmp_path / "final_eval.json"
+    path.write_text(json.dumps(entries))
+    rows = [line for line in reproduce.final_eval_table(path, 500).splitlines() if line.startswith("| FetchPush")]
+    assert rows == [
+        "| FetchPush | VDS-light+HER | 1 | 500000 | 0: 1.000 | 1.000 | 0.066 |",
+        "| FetchPush | HER | 2 | 500000 | 0: 0.500, 1: 0.250 | 0.375 | 0.066 |",
+        "| FetchPush | ddpg_her_fast_uniform | 1 | 125000 | 0: 0.800 | 0.800 | 0.066 |",
+    ]
+    assert reproduce.final_eval_table(tmp_path / "none.json", 500) == ""

@@ -17,6 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from vds_torchrl.metrics_file import metric_epoch, read_metric_rows
 from vds_torchrl.trainers.checkpoint import CheckpointError, checkpoint_config, load_checkpoint, resolve_checkpoint
 
 
@@ -59,6 +60,7 @@ def evaluate_checkpoint(target: str | Path, episodes: int = 200, seed: int = 0, 
         "checkpoint": str(ckpt),
         "env": trainer.cfg.env.name,
         "curriculum": trainer.cfg.curriculum.name,
+        "her": bool(trainer.cfg.algo.her.enabled),
         "seed": int(trainer.cfg.seed),
         "epoch": trainer.epoch,
         "env_steps": trainer.env_steps,
@@ -67,6 +69,52 @@ def evaluate_checkpoint(target: str | Path, episodes: int = 200, seed: int = 0, 
         "eval/success_rate": success,
         "eval/success_at_start": at_start,
     }
+
+
+def is_finished(run_dir: Path) -> bool:
+    """Whether the run's ``metrics.jsonl`` reaches the ``trainer.n_epochs`` of its resolved config."""
+    from omegaconf import OmegaConf
+
+    cfg_path = run_dir / ".hydra" / "config.yaml"
+    rows = read_metric_rows(run_dir / "metrics.jsonl")
+    if not cfg_path.is_file() or not rows:
+        return False
+    last = max((e for r in rows if (e := metric_epoch(r)) is not None), default=0)
+    return last >= int(OmegaConf.load(cfg_path).trainer.n_epochs)
+
+
+def evaluate_finished_runs(runs: Path, out: Path, episodes: int, seed: int = 0) -> list[str]:
+    """``vds-eval`` every finished run under ``runs`` that ``out`` has no entry for; returns the failures.
+
+    An entry is keyed by its checkpoint's path relative to ``out``'s folder, its epoch, episodes and
+    evaluation seed, so a clone without checkpoints keeps every entry and a run extended later is
+    evaluated again at its new last epoch (the old entry stays). ``out`` is rewritten after each run:
+    an interruption loses at most the evaluation in progress.
+    """
+    entries = json.loads(out.read_text()) if out.is_file() else []
+
+    def evaluated(key: str, epoch: int) -> bool:  # >=: the episodes are rounded up to whole rounds of envs
+        return any(
+            (e["checkpoint"], e["epoch"], e["eval_seed"]) == (key, epoch, seed) and e["episodes"] >= episodes
+            for e in entries
+        )
+
+    failed = []
+    for ckpt in sorted(runs.glob("**/checkpoint.pt")):
+        key = ckpt.relative_to(out.parent).as_posix()
+        rows = read_metric_rows(ckpt.parent / "metrics.jsonl")
+        epoch = max((e for r in rows if (e := metric_epoch(r)) is not None), default=0)
+        if not is_finished(ckpt.parent) or evaluated(key, epoch):
+            continue
+        print(f"vds-reproduce: evaluating {key} on {episodes} goals", flush=True)
+        try:
+            entry = evaluate_checkpoint(ckpt, episodes, seed)
+        except (CheckpointError, ValueError) as err:
+            failed.append(f"{key}: {err}")
+            continue
+        entries.append({**entry, "checkpoint": key})
+        out.write_text(json.dumps(entries, indent=2) + "\n")
+    return failed
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -248,11 +248,11 @@ def _resolved(run: Run, key: str) -> str | None:
     return run.overrides.get(key) if value is None or OmegaConf.is_config(value) else str(value)
 
 
-def env_title(run: Run) -> str:
-    """``FetchPush`` from ``FetchPush-v4``, ``MazeA`` from ``vds_torchrl/MazeA-v0``; else the env name."""
-    if run.env_id:
-        return run.env_id.rsplit("/", 1)[-1].rsplit("-v", 1)[0]
-    return run.env
+def env_title(env: str, env_id: str | None = None) -> str:
+    """``FetchPush`` from ``FetchPush-v4``, ``MazeA`` from ``vds_torchrl/MazeA-v0`` (the registry's id without
+    ``env_id``); else the env name."""
+    env_id = env_id or (ENVS[env].id if env in ENVS else None)
+    return env_id.rsplit("/", 1)[-1].rsplit("-v", 1)[0] if env_id else env
 
 
 def task_sort_key(env: str, env_id: str | None = None) -> tuple:
@@ -312,7 +312,7 @@ def aggregate(runs: list[Run], n_boot: int = 2000, ci: float = 95.0, seed: int =
         curves.append(
             Curve(
                 env=env,
-                env_title=env_title(members[0]),
+                env_title=env_title(members[0].env, members[0].env_id),
                 line=line,
                 curriculum=members[0].curriculum,
                 her=members[0].her,
