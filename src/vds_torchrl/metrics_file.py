@@ -34,3 +34,21 @@ def read_metric_rows(path: str | Path) -> list[dict]:
     if not path.is_file():
         return []
     return [row for line in path.read_text().splitlines() if (row := parse_metric_line(line)) is not None]
+
+
+def read_evaluations(path: str | Path) -> list[dict]:
+    """The entries of a ``final_eval.json`` (a JSON list of ``vds-eval`` results); ``[]`` without the file.
+
+    Raises:
+        ValueError: the file is not such a list (one line naming the fix; the file is left as it is).
+    """
+    path = Path(path)
+    if not path.is_file():
+        return []
+    try:
+        entries = json.loads(path.read_text())
+    except ValueError as err:
+        entries = err
+    if not isinstance(entries, list) or not all(isinstance(e, dict) and "checkpoint" in e for e in entries):
+        raise ValueError(f"{path}: not a JSON list of vds-eval results; fix it or move it aside")
+    return entries

@@ -36,7 +36,7 @@ import sys
 from pathlib import Path
 
 from vds_torchrl.errors import ConfigError
-from vds_torchrl.metrics_file import read_metric_rows
+from vds_torchrl.metrics_file import read_evaluations, read_metric_rows
 from vds_torchrl.stages import STAGES, Stage
 from vds_torchrl.viz.results import env_title, line_sort_key, method_name, task_sort_key
 
@@ -156,9 +156,8 @@ def final_eval_table(path: Path, episodes: int) -> str:
 
     Each run counts once, at the last epoch it was evaluated at; entries with fewer episodes are left out.
     """
-    entries = json.loads(path.read_text()) if path.is_file() else []
     latest: dict[str, dict] = {}  # checkpoint -> its entry at the highest epoch
-    for e in entries:
+    for e in read_evaluations(path):
         if e["episodes"] >= episodes and e["epoch"] >= latest.get(e["checkpoint"], {"epoch": -1})["epoch"]:
             latest[e["checkpoint"]] = e
     groups: dict[tuple[str, str], list[dict]] = {}
@@ -280,6 +279,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = args.results / args.stage
     runs, plots = out / "runs", out / "plots"
+    try:
+        read_evaluations(out / FINAL_EVAL_FILE)  # a broken file stops the stage before anything runs
+    except ValueError as e:
+        print(f"vds-reproduce: error: {e}", file=sys.stderr)
+        return 2
     failed = []
     if not args.no_train:
         for sweep in spec.sweeps:  # every sweep, whatever the others do: one diverging run blocks nothing

@@ -251,3 +251,13 @@ def test_the_final_eval_table_takes_each_runs_last_epoch(tmp_path):
         "| FetchPush | ddpg_her_fast_uniform | 1 | 125000 | 0: 0.800 | 0.800 | 0.066 |",
     ]
     assert reproduce.final_eval_table(tmp_path / "none.json", 500) == ""
+
+
+def test_a_broken_final_eval_file_stops_the_stage_in_one_line_and_is_kept(tmp_path, tiny_stage, capsys):
+    broken = tmp_path / "tiny" / reproduce.FINAL_EVAL_FILE
+    broken.parent.mkdir()
+    broken.write_text('[{"checkpoint": "runs/a/b/seed=0/checkpoint.pt"')  # cut short
+    assert reproduce.main(["tiny", "--results", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "not a JSON list of vds-eval results; fix it or move it aside" in err
+    assert broken.read_text().endswith('checkpoint.pt"') and not (tmp_path / "tiny" / "runs").exists()

@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from vds_torchrl.metrics_file import metric_epoch, read_metric_rows
+from vds_torchrl.metrics_file import metric_epoch, read_evaluations, read_metric_rows
 from vds_torchrl.trainers.checkpoint import CheckpointError, checkpoint_config, load_checkpoint, resolve_checkpoint
 
 
@@ -71,16 +71,15 @@ def evaluate_checkpoint(target: str | Path, episodes: int = 200, seed: int = 0, 
     }
 
 
-def is_finished(run_dir: Path) -> bool:
-    """Whether the run's ``metrics.jsonl`` reaches the ``trainer.n_epochs`` of its resolved config."""
+def finished_epoch(run_dir: Path) -> int | None:
+    """The run's last epoch in ``metrics.jsonl`` if it reaches its resolved ``trainer.n_epochs``, else ``None``."""
     from omegaconf import OmegaConf
 
     cfg_path = run_dir / ".hydra" / "config.yaml"
-    rows = read_metric_rows(run_dir / "metrics.jsonl")
-    if not cfg_path.is_file() or not rows:
-        return False
-    last = max((e for r in rows if (e := metric_epoch(r)) is not None), default=0)
-    return last >= int(OmegaConf.load(cfg_path).trainer.n_epochs)
+    epochs = [e for r in read_metric_rows(run_dir / "metrics.jsonl") if (e := metric_epoch(r)) is not None]
+    if not cfg_path.is_file() or not epochs:
+        return None
+    return max(epochs) if max(epochs) >= int(OmegaConf.load(cfg_path).trainer.n_epochs) else None
 
 
 def evaluate_finished_runs(runs: Path, out: Path, episodes: int, seed: int = 0) -> list[str]:
@@ -90,8 +89,11 @@ def evaluate_finished_runs(runs: Path, out: Path, episodes: int, seed: int = 0) 
     evaluation seed, so a clone without checkpoints keeps every entry and a run extended later is
     evaluated again at its new last epoch (the old entry stays). ``out`` is rewritten after each run:
     an interruption loses at most the evaluation in progress.
+
+    Raises:
+        ValueError: ``out`` exists but is not a list of evaluations (it is left as it is).
     """
-    entries = json.loads(out.read_text()) if out.is_file() else []
+    entries = read_evaluations(out)
 
     def evaluated(key: str, epoch: int) -> bool:  # >=: the episodes are rounded up to whole rounds of envs
         return any(
@@ -102,9 +104,8 @@ def evaluate_finished_runs(runs: Path, out: Path, episodes: int, seed: int = 0) 
     failed = []
     for ckpt in sorted(runs.glob("**/checkpoint.pt")):
         key = ckpt.relative_to(out.parent).as_posix()
-        rows = read_metric_rows(ckpt.parent / "metrics.jsonl")
-        epoch = max((e for r in rows if (e := metric_epoch(r)) is not None), default=0)
-        if not is_finished(ckpt.parent) or evaluated(key, epoch):
+        epoch = finished_epoch(ckpt.parent)
+        if epoch is None or evaluated(key, epoch):
             continue
         print(f"vds-reproduce: evaluating {key} on {episodes} goals", flush=True)
         try:
