@@ -191,7 +191,10 @@ def test_finished_runs_get_one_final_evaluation_that_a_clone_keeps(tmp_path, mon
     from vds_torchrl.trainers import evaluate
 
     stages = Registry("stage", "stage")
-    sweep = tuple(o for o in TINY_SWEEP if not o.startswith("seed=")) + ("seed=0",)
+    sweep = tuple(o for o in TINY_SWEEP if not o.startswith(("seed=", "curriculum="))) + (
+        "curriculum=uniform",
+        "seed=0",
+    )
     stages.register("ev", reproduce.Stage("Final evals", (sweep,), final_eval_episodes=3))
     monkeypatch.setattr(reproduce, "STAGES", stages)
     calls = []
@@ -201,27 +204,28 @@ def test_finished_runs_get_one_final_evaluation_that_a_clone_keeps(tmp_path, mon
     assert reproduce.main(args) == 0
     out = tmp_path / "ev" / reproduce.FINAL_EVAL_FILE
     entries = json.loads(out.read_text())
-    assert len(calls) == 2 and {(e["curriculum"], e["epoch"], e["episodes"]) for e in entries} == {
-        ("uniform", 2, 4),  # 3 episodes asked, rounded up to whole rounds of the 2 envs
-        ("vds_light", 2, 4),
-    }
-    assert {e["checkpoint"] for e in entries} == {
-        f"runs/maze_a/{c}/seed=0/checkpoint.pt" for c in ("uniform", "vds_light")
-    }
-    assert reproduce.main(args) == 0 and len(calls) == 2  # nothing new to evaluate
-    # extended by one epoch: evaluated again at epoch 3; an unfinished run (n_epochs above its metrics) is not
-    assert reproduce.main([*args, "--override", "trainer.n_epochs=3"]) == 0 and len(calls) == 4
-    assert sorted(e["epoch"] for e in json.loads(out.read_text())) == [2, 2, 3, 3]
-    config = tmp_path / "ev/runs/maze_a/uniform/seed=0/.hydra/config.yaml"
+    assert len(calls) == 1 and [(e["curriculum"], e["epoch"], e["episodes"]) for e in entries] == [
+        ("uniform", 2, 4)  # 3 episodes asked, rounded up to whole rounds of the 2 envs
+    ]
+    assert entries[0]["checkpoint"] == "runs/maze_a/uniform/seed=0/checkpoint.pt"  # relative: a clone keeps it
+    assert reproduce.main(args) == 0 and len(calls) == 1  # nothing new to evaluate
+    # extended by one epoch: evaluated again at epoch 3, the epoch-2 entry kept
+    assert reproduce.main([*args, "--override", "trainer.n_epochs=3"]) == 0 and len(calls) == 2
+    assert sorted(e["epoch"] for e in json.loads(out.read_text())) == [2, 3]
+    # unfinished (its config asks for 4 epochs): not evaluated, even without an entry for its last epoch
+    config, kept = tmp_path / "ev/runs/maze_a/uniform/seed=0/.hydra/config.yaml", out.read_text()
+    out.write_text(json.dumps(json.loads(kept)[:1]))
     config.write_text(config.read_text().replace("n_epochs: 3", "n_epochs: 4"))
-    assert reproduce.main([*args, "--no-train"]) == 0 and len(calls) == 4
+    assert evaluate.evaluate_finished_runs(out.parent / "runs", out, 3) == [] and len(calls) == 2
+    config.write_text(config.read_text().replace("n_epochs: 4", "n_epochs: 3"))
+    assert evaluate.evaluate_finished_runs(out.parent / "runs", out, 3) == [] and len(calls) == 3  # finished again
     text = (tmp_path / "README.md").read_text()
     for ckpt in (tmp_path / "ev" / "runs").glob("**/checkpoint.pt"):  # a clean clone has no checkpoints
         ckpt.unlink()
-    assert reproduce.main([*args, "--no-train"]) == 0 and len(calls) == 4
-    assert len(json.loads(out.read_text())) == 4 and (tmp_path / "README.md").read_text() == text
+    assert reproduce.main([*args, "--no-train"]) == 0 and len(calls) == 3
+    assert len(json.loads(out.read_text())) == 2 and (tmp_path / "README.md").read_text() == text
     steps = {e["env_steps"] for e in json.loads(out.read_text()) if e["epoch"] == 3}.pop()  # the last epoch's
-    assert f"| MazeA | HER | 1 | {steps} |" in text and f"| MazeA | VDS-light+HER | 1 | {steps} |" in text
+    assert f"| MazeA | HER | 1 | {steps} | 0: " in text  # the run's last evaluation, not its epoch-2 one
 
 
 def test_the_final_eval_table_takes_each_runs_last_epoch(tmp_path):
