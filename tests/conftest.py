@@ -47,18 +47,26 @@ def tiny():
 @pytest.fixture
 def fetch_reach_default_run(tmp_path):
     """The default ``vds-train`` run (FetchReach, 5 epochs of 10 cycles, Baselines schedule) with extra
-    overrides: returns the final policy's success on 100 evaluation goals and the per-epoch history."""
+    overrides: returns the final policy's success on 100 evaluation goals and the per-epoch history.
+
+    ``until=x``: the policy is scored on 100 goals after every epoch and the run stops at the first
+    score >= x (the "reaches x within the budget" criterion), returning that score, or the last one."""
     from vds_torchrl.trainers import Trainer
 
-    def run(overrides: list[str]) -> tuple[float, list[dict]]:
+    def run(overrides: list[str], until: float | None = None) -> tuple[float, list[dict]]:
         cfg = compose_config(["logger=none", "trainer.n_test_rollouts=1", "trainer.progress_bar=false", *overrides])
         trainer = Trainer(cfg, tmp_path, callbacks=[])
         assert (trainer.n_epochs, trainer.n_cycles) == (5, 10)  # the task's default budget
-        history = trainer.train()
-        trainer.cfg.trainer.n_test_rollouts = 50  # the final policy on 100 goals (training never reads eval)
-        success, _ = trainer.evaluate()
+        history = []
+        while True:
+            history += trainer.train(epochs=None if until is None else 1)
+            trainer.cfg.trainer.n_test_rollouts = 50  # the policy on 100 goals (training never reads eval)
+            success, _ = trainer.evaluate()
+            trainer.cfg.trainer.n_test_rollouts = 1
+            if trainer.epoch == trainer.n_epochs or (until is not None and success >= until):
+                break
         trainer.close()
-        assert history[-1]["env_steps"] == 5 * 10 * 2 * 50
+        assert history[-1]["env_steps"] == trainer.epoch * 10 * 2 * 50
         return success, history
 
     return run

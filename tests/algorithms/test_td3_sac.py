@@ -281,12 +281,14 @@ def test_checkpoint_config_keeps_the_algorithms_own_fields(tmp_path, algo):
 @pytest.mark.parametrize("algo", ["td3_her", "sac_her"])
 def test_fetch_reach_learns_with_every_backbone(fetch_reach_default_run, algo):
     """The default FetchReach run (5 epochs of 10 cycles, Baselines schedule) with TD3+HER and with
-    SAC+HER ends with a policy that meets >= 0.9 of 100 evaluation goals, as DDPG+HER's does.
+    SAC+HER reaches a policy that meets >= 0.9 of 100 evaluation goals within that budget (the issue's
+    criterion; scored after every epoch, the run stops there: SAC's batch of 1000 makes its whole run
+    the suite's slowest test, ~210 s). DDPG+HER's test asks more: that the last epoch's policy does.
 
     Measured eval success per epoch (20 episodes): td3_her seed 0: 0.75 1.00 0.95 0.85 1.00. sac_her's
     alpha_init was chosen on seeds 0-2 (docs/results/backbones): 0.1 gives 0.85 1.00 1.00 1.00 1.00 /
     0.60 0.95 1.00 ... / 0.80 1.00 0.90 1.00 ...; 0.01 gives 0.20 0.90 0.80 0.95 0.90 / 0.40 1.00 ... /
     0.85 0.95 1.00 ...; torchrl's 1.0 stayed at 0.05 for 3 epochs and reached 0.95 only at epoch 9.
     """
-    success, history = fetch_reach_default_run([f"algo={algo}", "seed=0"])
+    success, history = fetch_reach_default_run([f"algo={algo}", "seed=0"], until=0.9)
     assert success >= 0.9, (algo, success, [h["eval/success_rate"] for h in history])
