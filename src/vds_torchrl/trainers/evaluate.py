@@ -17,8 +17,14 @@ import sys
 import tempfile
 from pathlib import Path
 
-from vds_torchrl.metrics_file import metric_epoch, read_evaluations, read_metric_rows
-from vds_torchrl.trainers.checkpoint import CheckpointError, checkpoint_config, load_checkpoint, resolve_checkpoint
+from vds_torchrl.metrics_file import read_evaluations
+from vds_torchrl.trainers.checkpoint import (
+    CheckpointError,
+    checkpoint_config,
+    load_checkpoint,
+    logged_epochs,
+    resolve_checkpoint,
+)
 
 
 def load_trainer(target: str | Path, run_dir: str | Path, device: str | None = "cpu"):
@@ -75,11 +81,10 @@ def finished_epoch(run_dir: Path) -> int | None:
     """The run's last epoch in ``metrics.jsonl`` if it reaches its resolved ``trainer.n_epochs``, else ``None``."""
     from omegaconf import OmegaConf
 
-    cfg_path = run_dir / ".hydra" / "config.yaml"
-    epochs = [e for r in read_metric_rows(run_dir / "metrics.jsonl") if (e := metric_epoch(r)) is not None]
-    if not cfg_path.is_file() or not epochs:
+    cfg_path, last = run_dir / ".hydra" / "config.yaml", logged_epochs(run_dir)  # 0 without metrics
+    if not cfg_path.is_file() or last == 0:
         return None
-    return max(epochs) if max(epochs) >= int(OmegaConf.load(cfg_path).trainer.n_epochs) else None
+    return last if last >= int(OmegaConf.load(cfg_path).trainer.n_epochs) else None
 
 
 def evaluate_finished_runs(runs: Path, out: Path, episodes: int, seed: int = 0) -> list[str]:
