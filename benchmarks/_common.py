@@ -10,10 +10,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 from pathlib import Path
 
 import torch
+
+from vds_torchrl.machine import machine_info  # noqa: F401 (the scripts import it from here)
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
@@ -43,18 +44,6 @@ def set_threads(threads: int | None) -> None:
     """``torch.set_num_threads(threads)`` unless ``threads`` is 0 or None (torch's default)."""
     if threads:
         torch.set_num_threads(threads)
-
-
-def machine_info() -> dict[str, object]:
-    """What a timing depends on: torch build, the CPU kernels it dispatches to, cores and threads."""
-    return {
-        "torch": torch.__version__,
-        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
-        "cpu_count": os.cpu_count(),
-        "torch_threads": torch.get_num_threads(),
-        "machine": platform.machine(),
-        "python": platform.python_version(),
-    }
 
 
 def _holds_full_run(path: Path) -> bool:

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import torch
 
+from vds_torchrl.modules.precision import bf16_is_fast
 from vds_torchrl.trainers import Callback, Trainer
-from vds_torchrl.trainers.callbacks import Checkpointer, default_callbacks
+from vds_torchrl.trainers.callbacks import RUN_INFO, Checkpointer, RunRecord, default_callbacks
 
 
 class Recorder(Callback):
@@ -68,8 +71,23 @@ def test_checkpoint_cadence(compose, tiny, tmp_path, every, written_after):
 
 def test_default_callbacks_follow_the_config(compose):
     names = [type(c).__name__ for c in default_callbacks(compose(["trainer.progress_bar=false"]))]
-    assert names == ["PrintEpochs", "Checkpointer", "StopOnSignal"]
+    assert names == ["PrintEpochs", "Checkpointer", "StopOnSignal", "RunRecord"]
     assert type(default_callbacks(compose([]))[0]).__name__ == "ProgressBar"
+
+
+def test_run_record_says_how_each_start_of_a_run_was_made(compose, tiny, tmp_path):
+    """Every start, fresh or resumed, appends a line with the precision the networks really use
+    (``auto`` resolved on this CPU), the epoch it starts from, and the machine."""
+    cfg = compose([*tiny, "env=maze_a", "trainer.n_epochs=2", "trainer.precision=auto"])
+    Trainer(cfg, tmp_path, callbacks=[Checkpointer(1), RunRecord()]).train(epochs=1)
+    resumed = Trainer(cfg, tmp_path, callbacks=[RunRecord()])
+    resumed.resume_from(tmp_path / "checkpoint.pt")
+    resumed.train()
+    records = [json.loads(line) for line in (tmp_path / RUN_INFO).read_text().splitlines()]
+    assert [r["start_epoch"] for r in records] == [0, 1]
+    expected = "bf16" if bf16_is_fast(torch.device("cpu")) else "fp32"
+    assert {(r["precision"], r["precision_option"], r["device"]) for r in records} == {(expected, "auto", "cpu")}
+    assert records[0]["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
 
 
 @pytest.mark.parametrize("curriculum", ["uniform", "vds"])

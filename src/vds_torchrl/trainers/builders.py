@@ -160,6 +160,7 @@ class Components:
     curriculum: Curriculum
     gamma: float
     device: torch.device
+    autocast: Autocast  # the run's resolved precision (trainer.precision=auto differs between machines)
 
 
 def build_components(cfg: DictConfig, run_dir: Path, keys: GoalKeys = DEFAULT_KEYS) -> Components:
@@ -177,4 +178,4 @@ def build_components(cfg: DictConfig, run_dir: Path, keys: GoalKeys = DEFAULT_KE
     curriculum = make_curriculum(
         cfg, env=train_env, agent=agent, replay=replay, gamma=gamma, device=device, keys=keys, autocast=autocast
     )
-    return Components(train_env, eval_env, agent, replay, curriculum, gamma, device)
+    return Components(train_env, eval_env, agent, replay, curriculum, gamma, device, autocast)

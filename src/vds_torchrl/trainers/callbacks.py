@@ -1,4 +1,4 @@
-"""Side jobs of the training loop as callbacks: progress bar, checkpoints, signals.
+"""Side jobs of the training loop as callbacks: progress bar, checkpoints, signals, the run record.
 
 The loop calls, in order of the list it is given: ``on_train_start`` once, ``on_cycle_end``
 after every cycle, ``on_epoch_end`` after every epoch's evaluation and metrics, and
@@ -8,11 +8,18 @@ after every cycle, ``on_epoch_end`` after every epoch's evaluation and metrics, 
 
 from __future__ import annotations
 
+import json
 import signal
 import threading
 import time
+from datetime import datetime, timezone
 
 import numpy as np
+
+from vds_torchrl.machine import machine_info
+
+#: one JSON line per start of a run (fresh or resumed), in its folder: see :class:`RunRecord`
+RUN_INFO = "run_info.jsonl"
 
 
 class Callback:
@@ -117,7 +124,28 @@ class StopOnSignal(Callback):
         self._previous = {}
 
 
+class RunRecord(Callback):
+    """Append to ``run_info.jsonl`` at every start: the epoch it starts from, the device, the precision
+    the networks really run in, and the machine (:func:`~vds_torchrl.machine.machine_info`).
+
+    ``trainer.precision=auto`` is bf16 on one CPU and fp32 on another, and a run resumed in a later
+    session may continue on another machine: the config alone does not say how a run was made.
+    """
+
+    def on_train_start(self, trainer) -> None:
+        record = {
+            "start_epoch": trainer.epoch,
+            "started_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "device": str(trainer.device),
+            "precision": trainer.autocast.name,
+            "precision_option": str(trainer.cfg.trainer.precision),
+            **machine_info(),
+        }
+        with open(trainer.run_dir / RUN_INFO, "a") as f:
+            f.write(json.dumps(record) + "\n")
+
+
 def default_callbacks(cfg) -> list[Callback]:
     """The trainer's own side jobs for ``cfg.trainer`` (figures are added by the caller, see ``viz``)."""
     callbacks: list[Callback] = [ProgressBar() if cfg.trainer.progress_bar else PrintEpochs()]
-    return [*callbacks, Checkpointer(cfg.trainer.checkpoint_every), StopOnSignal()]
+    return [*callbacks, Checkpointer(cfg.trainer.checkpoint_every), StopOnSignal(), RunRecord()]

@@ -56,7 +56,7 @@ class Trainer:
     ) -> None:
         self.cfg, self.keys, self.run_dir = cfg, keys, Path(run_dir)
         c = build_components(cfg, self.run_dir, keys)
-        self.device, self.gamma = c.device, c.gamma
+        self.device, self.gamma, self.autocast = c.device, c.gamma, c.autocast
         self.base_env, self.eval_env = c.train_env, c.eval_env
         self.agent, self.replay, self.curriculum = c.agent, c.replay, c.curriculum
         self.T = self.base_env.max_episode_steps
