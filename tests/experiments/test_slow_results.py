@@ -47,13 +47,13 @@ def test_ant_umaze_vds_her_and_her_above_goal_gan():
 @pytest.mark.slow
 def test_backbones_page_fast_preset_reaches_0_8_on_fetch_push_by_250k():
     """Issue 15: the strong preset (``algo=ddpg_her_fast``, precision=auto, 8 envs) ends at eval success >= 0.8 on
-    FetchPush at 250k env steps (mean of 2 seeds); mrl's preset (1 seed) and SAC+HER on MazeA with
+    FetchPush at 250k env steps (mean of its 3 seeds); mrl's preset (1 seed) and SAC+HER on MazeA with
     VDS-light and uniform goals (3 seeds, 30k) are on the page."""
     assert reproduce.main(["backbones", "--results", str(RESULTS)]) == 0
     with (RESULTS / "backbones" / "plots" / "summary.csv").open() as f:
         rows = {(row["env"], row["method"]): row for row in csv.DictReader(f)}
     want = {  # (env, line): (seeds, final env steps)
-        ("fetch_push", "HER algo=ddpg_her_fast"): (2, 250_000),
+        ("fetch_push", "HER algo=ddpg_her_fast"): (3, 250_000),
         ("fetch_push", "HER algo=ddpg_her_mrl"): (1, 250_000),
         ("maze_a", "VDS-light+HER algo=sac_her"): (3, 30_000),
         ("maze_a", "HER algo=sac_her"): (3, 30_000),
