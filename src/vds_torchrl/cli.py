@@ -105,6 +105,8 @@ def train(cfg: DictConfig) -> float:
         else:  # a fresh run: keep its own .hydra files, which a later start in this folder would overwrite
             keep_original_hydra_files(run_dir)
     except (ConfigError, CheckpointError) as err:
+        if cfg.resume == "auto":  # a refused start leaves the folder's run described by its own .hydra files
+            restore_original_hydra_files(run_dir)
         fail(str(err))
     print(
         f"vds-train: run folder {run_dir}" + (f" (resumed at epoch {trainer.epoch})" if checkpoint else ""), flush=True
@@ -176,7 +178,7 @@ def _flat(cfg: DictConfig) -> dict[str, object]:
 
 
 def check_same_run(saved: DictConfig, composed: DictConfig, checkpoint: Path) -> None:
-    """``resume=auto`` continues the folder's checkpoint only if it was made with this config.
+    """``resume=auto`` continues the folder's checkpoint only if it was made with this config (else ConfigError).
 
     Keys a resume may change (run length, side jobs, ``device``) are not compared, nor keys one of
     the two configs lacks (added to the schema since the checkpoint was written).
@@ -190,7 +192,9 @@ def check_same_run(saved: DictConfig, composed: DictConfig, checkpoint: Path) ->
     if differ:
         shown = ", ".join(f"{k} (saved {a[k]!r}, now {b[k]!r})" for k in differ[:3])
         more = f" and {len(differ) - 3} more" if len(differ) > 3 else ""
-        fail(
+        from vds_torchrl.errors import ConfigError
+
+        raise ConfigError(
             f"resume=auto: {checkpoint} was made with other settings: {shown}{more}; "
             "run in another folder (hydra.run.dir / hydra.sweep.dir) or resume=<run> to continue that run as it was"
         )

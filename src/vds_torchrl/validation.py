@@ -43,8 +43,12 @@ def _number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def at_least(low: int | float) -> Check:
-    return Check(lambda v, _: _number(v) and v >= low, lambda key, _: f"{key} >= {low}")
+def at_least(low: int | float, infinite_ok: bool = False) -> Check:
+    """``v >= low``; ``infinite_ok`` also takes ``+inf`` (a limit that the formula using it reaches)."""
+    return Check(
+        lambda v, _: (_number(v) or (infinite_ok and v == math.inf)) and v >= low,
+        lambda key, _: f"{key} >= {low}" + (" (inf allowed)" if infinite_ok else ""),
+    )
 
 
 def positive() -> Check:
@@ -189,7 +193,10 @@ RULES: tuple[Rule, ...] = (
     Rule("algo.target_update_every", ddpg_only(0), "0: once per cycle; mrl: 10"),
     Rule("algo.warmup_steps", at_least(0), "0: none; mrl: 5000"),
     Rule("algo.random_steps", at_least(0), "0: none; mrl: 10000"),
-    Rule("algo.her.replay_k", at_least(0), "relabel probability 1 - 1/(1 + k) in [0, 1); Baselines: 4"),
+    # inf: every transition relabelled (what checkpoints written with relabel_probability: 1.0 meant)
+    Rule(
+        "algo.her.replay_k", at_least(0, infinite_ok=True), "relabel probability 1 - 1/(1 + k) in [0, 1]; Baselines: 4"
+    ),
     Rule("algo.her.actual_k", at_least(0), "0: future only; mrl futureactual_2_2: replay_k=2, actual_k=2"),
     Rule("algo.her.future_warm_up", at_least(0), "0: none; mrl: 25000"),
     Rule("algo.normalizer.eps", positive(), "Baselines: 0.01"),

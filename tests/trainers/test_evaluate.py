@@ -95,3 +95,21 @@ def test_a_config_written_before_the_registry_refactor_still_builds(tmp_path, ru
     assert cfg.env.max_episode_steps == (old.env.max_episode_steps or 50)
     cfg.trainer.n_epochs, cfg.algo.buffer_size, cfg.curriculum.n_candidates = 1, 10_000, 8  # build small
     Trainer(cfg, tmp_path, callbacks=[]).close()
+
+
+@pytest.mark.parametrize("p", [0.5, 1.0])
+def test_an_old_configs_relabel_probability_becomes_replay_k_and_validates(p):
+    """Old configs set ``algo.her.relabel_probability``; 1.0 (relabel everything) is ``replay_k = inf``."""
+    from omegaconf import OmegaConf
+
+    from vds_torchrl.config import compose_config
+    from vds_torchrl.trainers.builders import actual_probability, relabel_probability
+    from vds_torchrl.trainers.checkpoint import checkpoint_config
+    from vds_torchrl.validation import validate_config
+
+    old = OmegaConf.to_container(compose_config([]), resolve=True)
+    del old["algo"]["her"]["replay_k"]
+    old["algo"]["her"]["relabel_probability"] = p
+    cfg = checkpoint_config({"config": OmegaConf.to_yaml(OmegaConf.create(old))}, "old/checkpoint.pt")
+    validate_config(cfg)
+    assert relabel_probability(cfg.algo.her) == pytest.approx(p) and actual_probability(cfg.algo.her) == 0.0

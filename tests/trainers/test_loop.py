@@ -10,6 +10,7 @@ import torch
 from vds_torchrl.modules.precision import bf16_is_fast
 from vds_torchrl.trainers import Callback, Trainer
 from vds_torchrl.trainers.callbacks import RUN_INFO, Checkpointer, RunRecord, default_callbacks
+from vds_torchrl.trainers.checkpoint import load_checkpoint
 
 
 class Recorder(Callback):
@@ -70,9 +71,37 @@ def test_checkpoint_cadence(compose, tiny, tmp_path, every, written_after):
 
 
 def test_default_callbacks_follow_the_config(compose):
-    names = [type(c).__name__ for c in default_callbacks(compose(["trainer.progress_bar=false"]))]
-    assert names == ["PrintEpochs", "Checkpointer", "StopOnSignal", "RunRecord"]
+    names = [type(c).__name__ for c in default_callbacks(compose(["trainer.progress_bar=false"]), (Callback(),))]
+    assert names == ["PrintEpochs", "Checkpointer", "Callback", "StopOnSignal", "RunRecord"]
     assert type(default_callbacks(compose([]))[0]).__name__ == "ProgressBar"
+
+
+def test_a_signal_during_the_last_epochs_end_stops_the_run_after_its_side_jobs(compose, tiny, tmp_path):
+    """SIGTERM while the last epoch's side jobs run (e.g. its figures) is not dropped: the run stops with a
+    checkpoint, so a sweep that forwarded the signal does not launch its next run; the side jobs finish first."""
+    import os
+    import signal
+
+    from vds_torchrl.trainers.callbacks import Interrupted
+
+    class TermDuringFigures(Callback):  # a side job that the signal interrupts
+        epochs: list[int] = []
+
+        def on_epoch_end(self, trainer, metrics):
+            if trainer.epoch == 2:
+                os.kill(os.getpid(), signal.SIGTERM)
+            self.epochs.append(trainer.epoch)
+
+    cfg = compose(
+        [*tiny, "env=maze_a", "trainer.n_epochs=2", "trainer.progress_bar=false", "trainer.checkpoint_every=0"]
+    )
+    callbacks = default_callbacks(cfg, side_jobs=(TermDuringFigures(),))
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(Interrupted, match="stopped by SIGTERM"):
+        Trainer(cfg, tmp_path, callbacks=callbacks).train()
+    assert TermDuringFigures.epochs == [1, 2]
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["epoch"] == 2
+    assert signal.getsignal(signal.SIGTERM) == before  # the handlers are put back
 
 
 def test_run_record_says_how_each_start_of_a_run_was_made(compose, tiny, tmp_path):

@@ -211,6 +211,11 @@ def test_resume_auto_in_existing_folder(compose, tmp_path):
     assert other.returncode != 0 and "other settings: seed (saved 0, now 7)" in other.stderr
     assert other.stderr.strip().count("\n") == 0
     assert [m["epoch"] for m in read_metrics(tmp_path)] == [1, 2]
+    # ... its .hydra files too (the figures and the stage pages read the run's config from them)
+    from omegaconf import OmegaConf
+
+    assert OmegaConf.load(tmp_path / ".hydra" / "config.yaml").seed == 0
+    assert "seed=7" not in (tmp_path / ".hydra" / "overrides.yaml").read_text()
 
 
 def test_resume_auto_in_a_committed_run_folder_keeps_its_metrics(compose, tmp_path):
@@ -369,13 +374,25 @@ def test_disk_full_keeps_previous_checkpoint(compose, tiny, tmp_path, monkeypatc
     assert not list(tmp_path.glob("*.tmp"))
 
 
-def test_replay_over_budget_is_memory_mapped(compose, tiny, tmp_path):
+def test_replay_over_budget_is_memory_mapped_and_its_run_resumes_exactly(compose, tiny, tmp_path):
+    # its checkpoint must hold plain tensors: weights_only loads refuse MemoryMappedTensor
     from torchrl.data import LazyMemmapStorage
 
-    trainer = Trainer(compose([*tiny, "env=maze_a", "algo.replay_memory_budget_gb=0.0001"]), tmp_path)
-    assert isinstance(trainer.replay._storage, LazyMemmapStorage)
-    trainer.train()
-    assert (tmp_path / "replay_memmap").exists()
+    cfg = compose([*tiny, "env=maze_a", "algo.replay_memory_budget_gb=0.0001", "trainer.n_epochs=2"])
+    reference = Trainer(cfg, tmp_path / "ref")
+    assert isinstance(reference.replay._storage, LazyMemmapStorage)
+    expected = [_timeless(row) for row in reference.train()]
+    assert (tmp_path / "ref" / "replay_memmap").exists()
+    first = Trainer(cfg, tmp_path / "run")
+    first.run_cycle(first.progress)  # one cycle of epoch 1, then a checkpoint ...
+    first.save_checkpoint()
+    resumed = Trainer(cfg, tmp_path / "run")
+    resumed.resume_from(tmp_path / "run")  # ... that a fresh trainer loads and continues
+    assert [_timeless(row) for row in resumed.train()] == expected
+
+
+def _timeless(row: dict) -> dict:
+    return {k: v for k, v in row.items() if not k.startswith("time/") and "_ms" not in k}
 
 
 def test_resume_continues_the_same_wandb_run(compose, tiny, tmp_path):
@@ -433,3 +450,24 @@ def test_every_reader_of_metrics_jsonl_skips_the_lines_a_killed_run_leaves(tmp_p
     assert cpu_hours(tmp_path) == 1.5
     truncate_metric_files(path.parent, epoch=2, env_steps=2000)
     assert path.read_text().splitlines() == good[:2]
+
+
+def test_rng_state_carries_the_cuda_generators_once_cuda_is_in_use(monkeypatch):
+    # on CUDA the exploration noise and replay draws come from the device generators: without
+    # their state a resumed GPU run would not continue the interrupted one
+    fake = [torch.tensor([1, 2, 3], dtype=torch.uint8), torch.tensor([4, 5], dtype=torch.uint8)]
+    restored = []
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "is_initialized", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    monkeypatch.setattr(torch.cuda, "get_rng_state_all", lambda: fake)
+    monkeypatch.setattr(torch.cuda, "set_rng_state_all", restored.extend)
+    state = ckpt.rng_state()
+    assert [t.tolist() for t in state["cuda"]] == [[1, 2, 3], [4, 5]]
+    ckpt.set_rng_state(state)
+    assert restored == fake
+    # a checkpoint from a machine with another GPU count (or none) leaves the generators alone
+    restored.clear()
+    ckpt.set_rng_state({**state, "cuda": fake[:1]})
+    ckpt.set_rng_state({key: value for key, value in state.items() if key != "cuda"})
+    assert restored == []

@@ -304,7 +304,8 @@ class EpisodeReplayBuffer(ReplayBuffer):
     def episodes_state(self) -> dict:
         """The stored episodes and the ring writer's position, as tensors and ints (checkpoints)."""
         n = len(self)
-        rows = self._storage._storage[:n].to_dict() if n else {}
+        # plain tensors: a memory-mapped storage hands out MemoryMappedTensor, which weights_only loads refuse
+        rows = self._storage._storage[:n].apply(lambda t: t.as_subclass(torch.Tensor)).to_dict() if n else {}
         return {"rows": rows, "n": n, "writer": self._writer.state_dict()}
 
     def load_episodes_state(self, state: dict) -> None:

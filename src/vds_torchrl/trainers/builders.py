@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import random
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -108,6 +109,8 @@ def make_replay(
             a.replay_memory_budget_gb,
             scratch,
         )
+        # scratch space only (checkpoints hold the rows): an earlier session's files would block the new maps
+        shutil.rmtree(scratch, ignore_errors=True)
         storage = EpisodeMemmapStorage(n_episodes, scratch_dir=str(scratch), device=device)
     return EpisodeReplayBuffer(
         a.buffer_size,

@@ -99,7 +99,12 @@ class Checkpointer(Callback):
 
 
 class StopOnSignal(Callback):
-    """SIGINT/SIGTERM finish the current cycle, write a checkpoint and stop with :class:`Interrupted`."""
+    """SIGINT/SIGTERM finish the current cycle, write a checkpoint and stop with :class:`Interrupted`.
+
+    A signal during an epoch's end (evaluation, checkpoint, figures) stops the run once that epoch's
+    side jobs are done, the last epoch's too (else a sweep would start its next run): it comes after
+    them in :func:`default_callbacks`.
+    """
 
     def on_train_start(self, trainer) -> None:
         self.received: str | None = None
@@ -117,6 +122,9 @@ class StopOnSignal(Callback):
             raise Interrupted(
                 f"stopped by {self.received}; checkpoint {path}; continue with: vds-train resume={trainer.run_dir}"
             )
+
+    def on_epoch_end(self, trainer, metrics: dict[str, float]) -> None:
+        self.on_cycle_end(trainer)
 
     def on_train_end(self, trainer) -> None:
         for sig, old in self._previous.items():
@@ -145,7 +153,8 @@ class RunRecord(Callback):
             f.write(json.dumps(record) + "\n")
 
 
-def default_callbacks(cfg) -> list[Callback]:
-    """The trainer's own side jobs for ``cfg.trainer`` (figures are added by the caller, see ``viz``)."""
+def default_callbacks(cfg, side_jobs: tuple[Callback, ...] = ()) -> list[Callback]:
+    """The trainer's own side jobs for ``cfg.trainer``, with the caller's ``side_jobs`` (figures, see ``viz``)
+    before :class:`StopOnSignal`, so a signal stops the run after an epoch's side jobs, not between them."""
     callbacks: list[Callback] = [ProgressBar() if cfg.trainer.progress_bar else PrintEpochs()]
-    return [*callbacks, Checkpointer(cfg.trainer.checkpoint_every), StopOnSignal(), RunRecord()]
+    return [*callbacks, Checkpointer(cfg.trainer.checkpoint_every), *side_jobs, StopOnSignal(), RunRecord()]

@@ -138,11 +138,14 @@ def upgrade_config(saved: dict[str, Any]) -> dict[str, Any]:
 
 # ---------------------------------------------------------------------- RNG state as tensors
 def rng_state() -> dict[str, Any]:
-    """torch, numpy and python global RNG states, encoded with tensors and ints only."""
+    """torch (CPU and, once initialised, CUDA), numpy and python global RNG states, as tensors and ints only."""
     np_name, np_keys, np_pos, np_has_gauss, np_gauss = np.random.get_state()
     py_version, py_internal, py_gauss = random.getstate()
+    # on CUDA, exploration noise, replay draws and VDS's multinomial come from the device generators
+    cuda = torch.cuda.get_rng_state_all() if torch.cuda.is_available() and torch.cuda.is_initialized() else []
     return {
         "torch": torch.get_rng_state(),
+        "cuda": cuda,
         "numpy": {
             "keys": torch.from_numpy(np_keys.astype(np.int64)),
             "pos": int(np_pos),
@@ -160,6 +163,9 @@ def rng_state() -> dict[str, Any]:
 
 def set_rng_state(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
+    cuda = state.get("cuda", [])  # absent in checkpoints written before it was saved
+    if cuda and torch.cuda.is_available() and len(cuda) == torch.cuda.device_count():
+        torch.cuda.set_rng_state_all(cuda)
     n = state["numpy"]
     np.random.set_state((n["name"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
     p = state["python"]

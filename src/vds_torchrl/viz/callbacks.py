@@ -36,5 +36,5 @@ class GoalFigures(Callback):
 
 def run_callbacks(cfg) -> list[Callback]:
     """Every callback a ``vds-train`` run of ``cfg`` gets: the trainer's own plus the figures."""
-    figures = [GoalFigures(cfg.viz.every, cfg.viz.grid)] if cfg.viz.every else []
-    return [*default_callbacks(cfg), *figures]
+    figures = (GoalFigures(cfg.viz.every, cfg.viz.grid),) if cfg.viz.every else ()
+    return default_callbacks(cfg, side_jobs=figures)
