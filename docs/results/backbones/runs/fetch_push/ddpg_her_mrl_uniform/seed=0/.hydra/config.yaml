@@ -93,7 +93,7 @@ trainer:
   checkpoint_every: 1
   precision: auto
   compile: false
-  num_threads: 2
+  num_threads: null
   overlap: false
 viz:
   every: 1000

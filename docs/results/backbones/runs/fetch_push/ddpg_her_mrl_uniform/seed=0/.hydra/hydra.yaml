@@ -122,13 +122,12 @@ hydra:
     - trainer.precision=auto
     - seed=0
     - viz.every=1000
-    - trainer.num_threads=2
     - resume=auto
     - trainer.progress_bar=False
   job:
     name: cli
     chdir: false
-    override_dirname: algo=ddpg_her_mrl,env.num_envs=8,env=fetch_push,resume=auto,seed=0,trainer.n_cycles=25,trainer.n_epochs=25,trainer.num_threads=2,trainer.precision=auto,trainer.progress_bar=False,viz.every=1000
+    override_dirname: algo=ddpg_her_mrl,env.num_envs=8,env=fetch_push,resume=auto,seed=0,trainer.n_cycles=25,trainer.n_epochs=25,trainer.precision=auto,trainer.progress_bar=False,viz.every=1000
     id: '0'
     num: 0
     config_name: config

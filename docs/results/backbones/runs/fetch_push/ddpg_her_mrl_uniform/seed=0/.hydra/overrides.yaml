@@ -6,6 +6,5 @@
 - trainer.precision=auto
 - seed=0
 - viz.every=1000
-- trainer.num_threads=2
 - resume=auto
 - trainer.progress_bar=False
