@@ -325,10 +325,13 @@ def time_raw_env(env, rng: np.random.Generator, n: int, state: dict) -> tuple[fl
 
 
 def time_pure_update(model: PureDDPG, n: int) -> tuple[float, float]:
-    """Mean (wall, CPU) seconds of one pure-torch update."""
+    """Mean (wall, CPU) seconds of one pure-torch update (synchronised on CUDA, as our loop is by ``.item()``)."""
+    sync = torch.cuda.synchronize if next(model.actor.parameters()).is_cuda else (lambda: None)
+    sync()
     with Clock() as c:
         for _ in range(n):
             model.update()
+        sync()
     return c.wall / n, c.cpu / n
 
 

@@ -249,7 +249,9 @@ def bench_epochs(
 ) -> dict:
     """Interleaved cycles of the three curricula; ``paper_update_scale > 1`` runs the paper preset with
     ``1 / scale`` of its ensemble updates and multiplies its curriculum time back (each update costs the
-    same: fixed batch size, whatever the buffer holds)."""
+    same: fixed batch size, whatever the buffer holds). Only the part above uniform's curriculum time of
+    the same round is multiplied: the DDPG target update shares that timer and does not scale; VDS's own
+    per-cycle extras (normaliser sample, one ensemble target update) are, which overstates it slightly."""
     names = {"uniform": "uniform", "paper": "vds", "light": "vds_light"}
     extra = {k: [] for k in names}
     scale = {k: 1 for k in names}
@@ -271,7 +273,9 @@ def bench_epochs(
         for _ in range(rounds):
             for k, t in trainers.items():
                 m = overlapped_epoch(t, n_cycles) if overlap else t.train(epochs=1)[-1]
-                m["time/curriculum_s"] *= scale[k]
+                if k == "uniform":  # first in each round: the fixed part of every curriculum's timer
+                    fixed = m["time/curriculum_s"]
+                m["time/curriculum_s"] = fixed + (m["time/curriculum_s"] - fixed) * scale[k]
                 c = m["time/collect_s"] + m["time/update_s"] + m["time/curriculum_s"]
                 cycle_s[k].append(c / n_cycles)
                 eval_s[k].append(m["time/eval_s"])  # one test rollout of the NUM_ENVS eval envs

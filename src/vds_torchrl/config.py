@@ -44,7 +44,7 @@ class Precision(Choice):
 
     fp32 = "fp32"  # everything in float32
     bf16 = "bf16"  # bf16 autocast for network forward/backward; weights, optimizer, normaliser, losses fp32
-    auto = "auto"  # bf16 on CUDA and on CPUs with AMX or AVX512-BF16, else fp32
+    auto = "auto"  # bf16 on CUDA GPUs from Ampere (8.0) on and on CPUs with AMX or AVX512-BF16, else fp32
 
 
 class Activation(Choice):

@@ -16,13 +16,18 @@ from vds_torchrl.trainers import Trainer
         ("bf16", False, "cpu", torch.bfloat16),
         ("auto", True, "cpu", torch.bfloat16),
         ("auto", False, "cpu", None),
-        ("auto", False, "cuda", torch.bfloat16),
+        ("auto", False, "cuda:8.0", torch.bfloat16),  # A100 and later: bf16 tensor cores
+        ("auto", False, "cuda:7.0", None),  # V100 (T4: 7.5): no bf16 matrix units
     ],
 )
 def test_precision_choice(monkeypatch, precision, amx, device, expected):
-    """``auto`` is bf16 on CUDA and on CPUs with AMX or AVX512-BF16, fp32 elsewhere."""
+    """``auto`` is bf16 on Ampere-or-later GPUs and on CPUs with AMX or AVX512-BF16, fp32 elsewhere."""
     monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx)
     monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: amx)
+    device, _, capability = device.partition(":")
+    if capability:
+        major, minor = map(int, capability.split("."))
+        monkeypatch.setattr(torch.cuda, "get_device_capability", lambda device=None: (major, minor))
     autocast = resolve_precision(precision, torch.device(device))
     assert autocast.dtype == expected and autocast.device_type == device
 

@@ -17,9 +17,10 @@ log = logging.getLogger("vds_torchrl")
 
 
 def bf16_is_fast(device: torch.device) -> bool:
-    """CUDA, or a CPU with AMX or AVX512-BF16 (where torch's bf16 GEMMs beat fp32)."""
+    """A CUDA GPU with bf16 tensor cores (compute capability 8.0, Ampere, or later), or a CPU with AMX or
+    AVX512-BF16: where torch's bf16 GEMMs beat fp32 (a V100 or T4 has no bf16 matrix units)."""
     if device.type == "cuda":
-        return True
+        return torch.cuda.get_device_capability(device) >= (8, 0)
     cpu = torch.cpu
     return bool(getattr(cpu, "_is_amx_tile_supported", lambda: False)()) or bool(
         getattr(cpu, "_is_avx512_bf16_supported", lambda: False)()
@@ -46,7 +47,13 @@ class Autocast:
 def resolve_precision(precision: str, device: torch.device) -> Autocast:
     """``trainer.precision`` (fp32 | bf16 | auto) on ``device`` -> the :class:`Autocast` to use."""
     precision = str(precision)  # a Precision member prints as its value
-    if precision == "bf16" and not bf16_is_fast(device):
+    if precision == "bf16" and not bf16_is_fast(device) and device.type == "cuda":
+        log.warning(
+            "trainer.precision=bf16 on a GPU of compute capability %s (bf16 tensor cores need 8.0): "
+            "likely slower than fp32; trainer.precision=auto picks fp32 there",
+            ".".join(map(str, torch.cuda.get_device_capability(device))),
+        )
+    elif precision == "bf16" and not bf16_is_fast(device):
         # measured on an AVX2-only CPU (benchmarks/presets.py): bf16 updates 10-20x slower than fp32
         log.warning(
             "trainer.precision=bf16 on a CPU without AMX or AVX512-BF16 (%s): torch emulates bf16 there, "
