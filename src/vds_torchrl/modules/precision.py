@@ -47,19 +47,19 @@ class Autocast:
 def resolve_precision(precision: str, device: torch.device) -> Autocast:
     """``trainer.precision`` (fp32 | bf16 | auto) on ``device`` -> the :class:`Autocast` to use."""
     precision = str(precision)  # a Precision member prints as its value
-    if precision == "bf16" and not bf16_is_fast(device) and device.type == "cuda":
-        log.warning(
-            "trainer.precision=bf16 on a GPU of compute capability %s (bf16 tensor cores need 8.0): "
-            "likely slower than fp32; trainer.precision=auto picks fp32 there",
-            ".".join(map(str, torch.cuda.get_device_capability(device))),
-        )
-    elif precision == "bf16" and not bf16_is_fast(device):
-        # measured on an AVX2-only CPU (benchmarks/presets.py): bf16 updates 10-20x slower than fp32
-        log.warning(
-            "trainer.precision=bf16 on a CPU without AMX or AVX512-BF16 (%s): torch emulates bf16 there, "
-            "10-20x slower than fp32 in our updates; trainer.precision=auto picks the faster one",
-            torch.backends.cpu.get_cpu_capability(),
-        )
+    if precision == "bf16" and not bf16_is_fast(device):
+        if device.type == "cuda":
+            log.warning(
+                "trainer.precision=bf16 on a GPU of compute capability %s (bf16 tensor cores need 8.0): "
+                "likely slower than fp32; trainer.precision=auto picks fp32 there",
+                ".".join(map(str, torch.cuda.get_device_capability(device))),
+            )
+        else:  # measured on an AVX2-only CPU (benchmarks/presets.py): bf16 updates 10-20x slower than fp32
+            log.warning(
+                "trainer.precision=bf16 on a CPU without AMX or AVX512-BF16 (%s): torch emulates bf16 there, "
+                "10-20x slower than fp32 in our updates; trainer.precision=auto picks the faster one",
+                torch.backends.cpu.get_cpu_capability(),
+            )
     bf16 = precision == "bf16" or (precision == "auto" and bf16_is_fast(device))
     return Autocast(device.type, torch.bfloat16 if bf16 else None)
 

@@ -109,7 +109,8 @@ def make_replay(
             a.replay_memory_budget_gb,
             scratch,
         )
-        # scratch space only (checkpoints hold the rows): an earlier session's files would block the new maps
+        # scratch space only (checkpoints hold the rows): an earlier session's files would block the new maps,
+        # and torchrl's existsok=True would reuse files of another size (tensordict warns, then will refuse)
         shutil.rmtree(scratch, ignore_errors=True)
         storage = EpisodeMemmapStorage(n_episodes, scratch_dir=str(scratch), device=device)
     return EpisodeReplayBuffer(

@@ -116,15 +116,18 @@ class StopOnSignal(Callback):
     def _on_signal(self, signum, frame) -> None:
         self.received = signal.Signals(signum).name
 
-    def on_cycle_end(self, trainer) -> None:
+    def _stop_if_signalled(self, trainer) -> None:
         if self.received is not None:
             path = trainer.save_checkpoint()
             raise Interrupted(
                 f"stopped by {self.received}; checkpoint {path}; continue with: vds-train resume={trainer.run_dir}"
             )
 
+    def on_cycle_end(self, trainer) -> None:
+        self._stop_if_signalled(trainer)
+
     def on_epoch_end(self, trainer, metrics: dict[str, float]) -> None:
-        self.on_cycle_end(trainer)
+        self._stop_if_signalled(trainer)
 
     def on_train_end(self, trainer) -> None:
         for sig, old in self._previous.items():
