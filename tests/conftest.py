@@ -70,3 +70,14 @@ def fetch_reach_default_run(tmp_path):
         return success, history
 
     return run
+
+
+def _without_timings(history: list[dict]) -> list[dict]:
+    return [{k: v for k, v in m.items() if not k.startswith("time/") and not k.endswith("_ms")} for m in history]
+
+
+@pytest.fixture
+def without_timings():
+    """Metric histories without wall-clock figures (``time/*``, ``*_ms``), so that two runs that
+    should be identical (resume against an uninterrupted run, same seed twice) compare with ``==``."""
+    return _without_timings

@@ -318,17 +318,13 @@ def test_bad_settings_fail_in_one_line(overrides, key):
 
 
 # ---------------------------------------------------------------------- 6. a run resumes exactly
-def _no_time(history):
-    return [{k: v for k, v in m.items() if not k.startswith("time/") and "_ms" not in k} for m in history]
-
-
-def test_smoke_run_trains_and_resumes_exactly_mid_epoch(tmp_path):
+def test_smoke_run_trains_and_resumes_exactly_mid_epoch(tmp_path, without_timings):
     # 3 cycles x 10 env steps per epoch; warm-up ends after cycle 1, random actions after cycle 3, and
     # a target update falls on the 3rd update (cycle 3), after the checkpoint at the end of cycle 2
     extra = ["trainer.n_epochs=2", "trainer.n_cycles=3", "algo.warmup_steps=15", "algo.random_steps=25"]
     extra += ["algo.target_update_every=3"]
     reference = _trainer(tmp_path / "ref", *extra)
-    expected = _no_time(reference.train())
+    expected = without_timings(reference.train())
     assert reference.agent.updates == 5 * 2 and reference.env_steps == 60
     assert all(k in expected[0] for k in ("train/loss_critic", "train/loss_actor", "eval/success_rate"))
     reference.close()
@@ -341,7 +337,7 @@ def test_smoke_run_trains_and_resumes_exactly_mid_epoch(tmp_path):
     resumed = _trainer(tmp_path / "run", *extra)
     resumed.resume_from(tmp_path / "run")
     assert resumed.agent.updates == 2 and resumed.env_steps == 20
-    assert _no_time(resumed.train()) == expected
+    assert without_timings(resumed.train()) == expected
     resumed.close()
 
 

@@ -242,14 +242,10 @@ def test_two_epoch_smoke_run(tmp_path, algo, curriculum):
             assert math.isfinite(metrics[key]), key
 
 
-def _no_time(history):
-    return [{k: v for k, v in m.items() if not k.startswith("time/") and "_ms" not in k} for m in history]
-
-
 @pytest.mark.parametrize("algo", ["td3_her", "sac_her"])
-def test_run_resumes_exactly_mid_epoch(tmp_path, algo):
+def test_run_resumes_exactly_mid_epoch(tmp_path, algo, without_timings):
     reference = _trainer(tmp_path / "ref", algo, "vds")
-    expected = _no_time(reference.train())
+    expected = without_timings(reference.train())
     reference.close()
     first = _trainer(tmp_path / "run", algo, "vds")
     first.run_cycle(first.progress)  # stop after one cycle of epoch 1 ...
@@ -258,7 +254,7 @@ def test_run_resumes_exactly_mid_epoch(tmp_path, algo):
     first.close()
     resumed = _trainer(tmp_path / "run", algo, "vds")
     resumed.resume_from(tmp_path / "run")  # ... and continue from the checkpoint alone
-    assert _no_time(resumed.train()) == expected
+    assert without_timings(resumed.train()) == expected
     resumed.close()
 
 

@@ -337,13 +337,6 @@ def _trainer(compose, tmp_path, overrides):
     return Trainer(compose(SMOKE_MAZE + overrides), tmp_path)
 
 
-def _no_time(metrics: list[dict]) -> list[dict]:
-    """Metrics without wall-clock measurements (``time/*`` and the proposal latency)."""
-    return [
-        {k: v for k, v in m.items() if not k.startswith("time/") and k != "curriculum/proposal_ms"} for m in metrics
-    ]
-
-
 def test_vds_smoke_run_through_the_trainer(compose, tmp_path) -> None:
     trainer = _trainer(compose, tmp_path / "a", ["curriculum=vds"])
     curriculum = trainer.curriculum
@@ -388,31 +381,33 @@ def test_vds_smoke_run_through_the_trainer(compose, tmp_path) -> None:
     torch.testing.assert_close(fresh.ensemble.target_params.data, before * 0.95 + fresh.ensemble.params.data * 0.05)
 
 
-def test_uniform_reproduces_the_foundation_run(compose, tmp_path) -> None:
+def test_uniform_reproduces_the_foundation_run(compose, tmp_path, without_timings) -> None:
     runs = []
     for i in range(2):
         trainer = _trainer(compose, tmp_path / str(i), ["curriculum=uniform", "seed=3"])
         assert trainer.train_env is not None and not isinstance(trainer.train_env, TransformedEnv)
-        runs.append(_no_time(trainer.train()))
+        runs.append(without_timings(trainer.train()))
     assert runs[0] == runs[1]
     # and VDS runs are just as reproducible (its proposals draw from the seeded RNGs)
-    vds = [_no_time(_trainer(compose, tmp_path / f"v{i}", ["curriculum=vds", "seed=3"]).train()) for i in range(2)]
+    vds = [
+        without_timings(_trainer(compose, tmp_path / f"v{i}", ["curriculum=vds", "seed=3"]).train()) for i in range(2)
+    ]
     assert vds[0] == vds[1]
 
 
-def test_vds_run_resumes_exactly_mid_epoch(compose, tmp_path) -> None:
+def test_vds_run_resumes_exactly_mid_epoch(compose, tmp_path, without_timings) -> None:
     overrides = ["curriculum=vds", "seed=5", "trainer.n_epochs=2"]
-    reference = _no_time(_trainer(compose, tmp_path / "ref", overrides).train())
+    reference = without_timings(_trainer(compose, tmp_path / "ref", overrides).train())
     first = _trainer(compose, tmp_path / "run", overrides)
     first.run_cycle(first.progress)  # stop after one cycle of epoch 1 ...
     (tmp_path / "run").mkdir(exist_ok=True)
     first.save_checkpoint()
     resumed = _trainer(compose, tmp_path / "run", overrides)
     resumed.resume_from(tmp_path / "run")  # ... and continue in a fresh process state
-    assert _no_time(resumed.train()) == reference
+    assert without_timings(resumed.train()) == reference
 
 
-def test_vds_run_with_worker_process_envs_resumes_exactly(compose, tmp_path) -> None:
+def test_vds_run_with_worker_process_envs_resumes_exactly(compose, tmp_path, without_timings) -> None:
     # config alone moves the simulators into worker processes; the proposals still reach them
     from vds_torchrl.trainers import Trainer
 
@@ -437,7 +432,7 @@ def test_vds_run_with_worker_process_envs_resumes_exactly(compose, tmp_path) -> 
         first.close()
         trainers.append(Trainer(cfg, tmp_path / "run"))
         trainers[-1].resume_from(tmp_path / "run")
-        assert _no_time(trainers[-1].train()) == _no_time(history)
+        assert without_timings(trainers[-1].train()) == without_timings(history)
     finally:
         for trainer in trainers:
             trainer.close()

@@ -21,10 +21,6 @@ FAMILIES = ("maze_a", "fetch_reach", "hand_manipulate_block_rotate_z", "ant_umaz
 CHOOSERS = [c for c in CURRICULA.names() if c != "uniform"]
 
 
-def _no_time(history):
-    return [{k: v for k, v in m.items() if not k.startswith("time/") and "_ms" not in k} for m in history]
-
-
 def _trainer(run_dir, env, curriculum, *extra):
     cfg = compose_config([*TINY, f"env={env}", f"curriculum={curriculum}", "seed=5", "trainer.n_epochs=2", *extra])
     return Trainer(cfg, run_dir, callbacks=[])
@@ -32,9 +28,9 @@ def _trainer(run_dir, env, curriculum, *extra):
 
 @pytest.mark.parametrize("env", FAMILIES)
 @pytest.mark.parametrize("curriculum", CURRICULA.names())
-def test_run_resumes_exactly_mid_epoch(tmp_path, env, curriculum):
+def test_run_resumes_exactly_mid_epoch(tmp_path, env, curriculum, without_timings):
     reference = _trainer(tmp_path / "ref", env, curriculum)
-    expected = _no_time(reference.train())
+    expected = without_timings(reference.train())
     reference.close()
     first = _trainer(tmp_path / "run", env, curriculum)
     first.run_cycle(first.progress)  # stop after one cycle of epoch 1 ...
@@ -43,7 +39,7 @@ def test_run_resumes_exactly_mid_epoch(tmp_path, env, curriculum):
     first.close()
     resumed = _trainer(tmp_path / "run", env, curriculum)
     resumed.resume_from(tmp_path / "run")  # ... and continue from the checkpoint alone
-    assert _no_time(resumed.train()) == expected
+    assert without_timings(resumed.train()) == expected
     resumed.close()
 
 

@@ -374,25 +374,21 @@ def test_disk_full_keeps_previous_checkpoint(compose, tiny, tmp_path, monkeypatc
     assert not list(tmp_path.glob("*.tmp"))
 
 
-def test_replay_over_budget_is_memory_mapped_and_its_run_resumes_exactly(compose, tiny, tmp_path):
+def test_replay_over_budget_is_memory_mapped_and_its_run_resumes_exactly(compose, tiny, tmp_path, without_timings):
     # its checkpoint must hold plain tensors: weights_only loads refuse MemoryMappedTensor
     from torchrl.data import LazyMemmapStorage
 
     cfg = compose([*tiny, "env=maze_a", "algo.replay_memory_budget_gb=0.0001", "trainer.n_epochs=2"])
     reference = Trainer(cfg, tmp_path / "ref")
     assert isinstance(reference.replay._storage, LazyMemmapStorage)
-    expected = _no_time(reference.train())
+    expected = without_timings(reference.train())
     assert (tmp_path / "ref" / "replay_memmap").exists()
     first = Trainer(cfg, tmp_path / "run")
     first.run_cycle(first.progress)  # one cycle of epoch 1, then a checkpoint ...
     first.save_checkpoint()
     resumed = Trainer(cfg, tmp_path / "run")
     resumed.resume_from(tmp_path / "run")  # ... that a fresh trainer loads and continues
-    assert _no_time(resumed.train()) == expected
-
-
-def _no_time(history):
-    return [{k: v for k, v in m.items() if not k.startswith("time/") and "_ms" not in k} for m in history]
+    assert without_timings(resumed.train()) == expected
 
 
 def test_resume_continues_the_same_wandb_run(compose, tiny, tmp_path):
