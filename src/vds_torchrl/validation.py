@@ -213,7 +213,7 @@ RULES: tuple[Rule, ...] = (
     Rule(
         "curriculum.method",
         registered(_curricula),
-        "or pick a preset: curriculum=uniform | vds | vds_light | alp_gmm | covar_gmm | riac | goal_gan | mega | omega",
+        "or pick a preset: curriculum=<name> of conf/curriculum/, e.g. vds_light",
     ),
     Rule("curriculum.ensemble_size", at_least(2), "one member cannot disagree; paper: 3", when=_vds),
     Rule("curriculum.n_candidates", at_least(1), "paper: 1000", when=_vds),

@@ -19,6 +19,7 @@ from vds_torchrl.envs.families import (
     family_from_gym_env,
 )
 from vds_torchrl.envs.registry import ENVS, EnvFamily
+from vds_torchrl.errors import ConfigError
 
 gymnasium.register_envs(gymnasium_robotics)
 
@@ -174,10 +175,11 @@ def test_batch_shape_2d(case: EnvCase) -> None:
     np.testing.assert_array_equal(success.numpy(), ref_success.reshape(4, 8))
 
 
-def test_unsupported_env_raises() -> None:
+def test_unsupported_env_raises_a_config_error_naming_the_fix() -> None:
+    # ConfigError: vds-train shows it as one line (a newly registered env without a goal family)
     env = gymnasium.make("CartPole-v1")
     try:
-        with pytest.raises(ValueError, match="unsupported env"):
+        with pytest.raises(ConfigError, match="unsupported env CartPoleEnv.*add its family to envs/families.py"):
             family_from_gym_env(env.unwrapped)
     finally:
         env.close()
@@ -186,7 +188,7 @@ def test_unsupported_env_raises() -> None:
 def test_dense_reward_env_raises() -> None:
     env = gymnasium.make("FetchReachDense-v4")
     try:
-        with pytest.raises(ValueError, match="sparse"):
+        with pytest.raises(ConfigError, match="sparse"):
             family_from_gym_env(env.unwrapped)
     finally:
         env.close()

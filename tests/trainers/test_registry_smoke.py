@@ -9,17 +9,21 @@ family with uniform and VDS, and with every curriculum on maze_a.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 import torch
 
 from vds_torchrl.algorithms import ALGORITHMS
+from vds_torchrl.config import config_dir
 from vds_torchrl.curriculum import CURRICULA
 from vds_torchrl.envs.registry import ENVS
 from vds_torchrl.trainers import Trainer
 
-# each algorithm's preset with relabelling on (the algo= yaml that selects it)
-ALGO_PRESET = {"ddpg": "ddpg_her", "td3": "td3_her", "sac": "sac_her"}
+ALGO_YAMLS = {p.stem for p in (Path(config_dir()) / "algo").glob("*.yaml")}
+# each algorithm's preset with relabelling on (``algo=<name>_her``), else the yaml of its own name,
+# so a newly registered algorithm is smoke-run without editing this file
+ALGO_PRESET = {a: f"{a}_her" if f"{a}_her" in ALGO_YAMLS else a for a in ALGORITHMS.names()}
 FAMILY_ENVS = ("maze_a", "fetch_push", "hand_reach", "hand_manipulate_block_rotate_z")
 PAIRS = [(env, c) for env in ENVS for c in ("uniform", "vds")]
 PAIRS += [(env, c) for c in CURRICULA for env in FAMILY_ENVS if (env, c) not in PAIRS]
@@ -35,7 +39,7 @@ SHRINK = ["env.max_episode_steps=5", "curriculum.n_candidates=8", "trainer.check
 
 
 def test_every_algorithm_has_a_preset():
-    assert set(ALGO_PRESET) == set(ALGORITHMS.names())
+    assert set(ALGO_PRESET.values()) <= ALGO_YAMLS, "add conf/algo/<name>.yaml for every registered algorithm"
 
 
 @pytest.mark.parametrize(("env", "curriculum", "algo"), CASES, ids=["-".join(c) for c in CASES])

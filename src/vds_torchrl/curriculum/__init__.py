@@ -4,7 +4,8 @@ An entry names the curriculum's config schema and its builder (as ``"module:func
 when a run is built): ``build(cfg, env=, agent=, replay=, gamma=, device=, keys=, autocast=) -> Curriculum``.
 Every curriculum shares one flat schema (``CurriculumConfig``: each key is commented with the
 methods that read it), so ``debug=smoke`` and sweeps can set keys whatever the method.
-Adding a curriculum = one module here, one yaml under ``conf/curriculum/``, one line below;
+Adding a curriculum = one module here, one yaml under ``conf/curriculum/``, one line below (and its
+name in the ``experiment=paper_baselines`` sweep, which a test holds to every registered curriculum);
 a preset of an existing one (``vds_light``) is a yaml only.
 """
 

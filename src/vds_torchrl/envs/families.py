@@ -12,6 +12,8 @@ import abc
 
 import torch
 
+from vds_torchrl.errors import ConfigError
+
 
 class GoalFamily(abc.ABC):
     """Vectorised reward/success of a goal-conditioned env family.
@@ -214,7 +216,8 @@ def family_from_gym_env(unwrapped_env: object) -> GoalFamily:
     dense env would silently disagree). A wrapper is accepted too and unwrapped first.
 
     Raises:
-        ValueError: for any other env, or a non-sparse reward type.
+        ConfigError: for any other env, or a non-sparse reward type (a ``ValueError``; ``vds-train``
+            shows it in one line, naming the fix).
     """
     # lazy import: gymnasium-robotics (and mujoco) is only needed when building from a real env
     from gymnasium_robotics.envs.fetch.fetch_env import MujocoFetchEnv, MujocoPyFetchEnv
@@ -234,14 +237,18 @@ def family_from_gym_env(unwrapped_env: object) -> GoalFamily:
     env = getattr(unwrapped_env, "unwrapped", unwrapped_env)
     name = type(env).__name__
     if not isinstance(env, fetch_types + reach_types + manipulate_types):
-        # ValueError (not TypeError): one error type for "this env can't be served", as for reward_type
-        raise ValueError(  # noqa: TRY004
-            f"family_from_gym_env: unsupported env {name}; expected a gymnasium-robotics Fetch, "
-            "HandReach or HandManipulate env"
+        # ConfigError (not TypeError): one error type for "this env can't be served", as for reward_type
+        raise ConfigError(  # noqa: TRY004
+            f"unsupported env {name}: goal families exist for the gymnasium-robotics Fetch, HandReach and "
+            "HandManipulate envs; for another env add its family to envs/families.py or subclass "
+            "RoboticsGoalEnv with a _make_family hook (as envs/ant_maze.py does)"
         )
     reward_type = getattr(env, "reward_type", None)
     if reward_type != "sparse":
-        raise ValueError(f"{name}: only sparse-reward envs are supported, got reward_type={reward_type!r}")
+        raise ConfigError(
+            f"{name}: only sparse-reward envs are supported, got reward_type={reward_type!r}; "
+            "use the env id without 'Dense'"
+        )
 
     family: GoalFamily
     if isinstance(env, fetch_types):
