@@ -1,0 +1,8 @@
+- env=fetch_push
+- curriculum=vds_light
+- seed=4
+- experiment=paper_fetch
+- trainer.n_epochs=100
+- viz.every=0
+- resume=auto
+- trainer.progress_bar=False
