@@ -92,7 +92,7 @@ STAGES.register(
         "Backbones and presets: FetchPush to 250k with the fast and mrl presets, SAC+HER on MazeA (issue 15)",
         (
             ("algo=ddpg_her_fast", *PUSH_250K_8_ENVS, "trainer.precision=auto", "seed=0,1,2", BY_ALGO),
-            ("algo=ddpg_her_mrl", *PUSH_250K_8_ENVS, "trainer.precision=auto", "seed=0", BY_ALGO),
+            ("algo=ddpg_her_mrl", *PUSH_250K_8_ENVS, "trainer.precision=auto", "seed=0,1", BY_ALGO),
             (
                 "algo=sac_her",
                 "env=maze_a",

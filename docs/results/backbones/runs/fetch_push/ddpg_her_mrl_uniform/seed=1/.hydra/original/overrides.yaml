@@ -1,0 +1,10 @@
+- algo=ddpg_her_mrl
+- env=fetch_push
+- env.num_envs=8
+- trainer.n_cycles=25
+- trainer.n_epochs=25
+- trainer.precision=auto
+- seed=1
+- viz.every=1000
+- resume=auto
+- trainer.progress_bar=False
