@@ -77,9 +77,10 @@ def test_every_env_choice_composes_and_validates(env):
     assert cfg.env.name == env and cfg.env.id == ENVS[env].id
     assert cfg.algo.polyak == 0.95 and cfg.algo.batch_size == 256 and cfg.algo.n_batches == 40
     assert cfg.env.max_episode_steps == ENVS[env].max_episode_steps
-    # the paper's T per panel group (Plappert et al. 2018 for Fetch/Hand; SPEC section 9 for the Ant mazes)
-    paper_t = 100 if env.startswith("hand_manipulate") else {"ant": 500}.get(ENVS[env].group, 50)
-    assert ENVS[env].max_episode_steps == paper_t or ENVS[env].group not in ("fetch", "hand", "maze", "ant")
+    if ENVS[env].group in ("fetch", "hand", "maze", "ant"):  # the paper's groups keep the paper's T
+        # (Plappert et al. 2018 for Fetch/Hand; SPEC section 9 for the Ant mazes); a new group sets its own
+        paper_t = 100 if env.startswith("hand_manipulate") else 500 if ENVS[env].group == "ant" else 50
+        assert ENVS[env].max_episode_steps == paper_t
     assert (cfg.trainer.n_epochs, cfg.trainer.n_cycles) == (ENVS[env].n_epochs, ENVS[env].n_cycles)
 
 
