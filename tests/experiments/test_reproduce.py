@@ -265,3 +265,19 @@ def test_a_broken_final_eval_file_stops_the_stage_in_one_line_and_is_kept(tmp_pa
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "not a JSON list of vds-eval results; fix it or move it aside" in err
     assert broken.read_text().endswith('checkpoint.pt"') and not (tmp_path / "tiny" / "runs").exists()
+
+
+def test_every_committed_run_keeps_a_copy_of_its_own_hydra_files():
+    """``vds-reproduce`` restarts each run of a stage with ``resume=auto``, and Hydra rewrites a folder's ``.hydra``
+    files at every start (with today's keys and paths); a committed run without its checkpoint is put back from
+    ``.hydra/original`` only, so a run folder without that copy would lose the record of the config it was run with."""
+    from pathlib import Path
+
+    from vds_torchrl.trainers.checkpoint import ORIGINAL_HYDRA
+
+    results = Path(__file__).parents[2] / "docs" / "results"
+    runs = [p.parent.parent for p in results.glob("**/.hydra/config.yaml") if p.parent.name == ".hydra"]
+    missing = [
+        run.relative_to(results).as_posix() for run in runs if not (run / ORIGINAL_HYDRA / "config.yaml").is_file()
+    ]
+    assert len(runs) > 100 and not missing, missing

@@ -1,0 +1,7 @@
+- env=ant_umaze
+- curriculum=uniform
+- seed=1
+- experiment=paper_ant
+- resume=auto
+- trainer.progress_bar=False
+- viz.every=10

@@ -1,0 +1,8 @@
+- env=ant_umaze
+- curriculum=vds_light
+- seed=1
+- experiment=paper_ant
+- resume=auto
+- trainer.progress_bar=False
+- viz.every=10
+- trainer.n_epochs=100

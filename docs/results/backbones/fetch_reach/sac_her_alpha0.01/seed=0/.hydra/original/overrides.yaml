@@ -1,0 +1,6 @@
+- env=fetch_reach
+- algo=sac_her
+- algo.alpha_init=0.01
+- seed=0
+- logger=none
+- trainer.progress_bar=false

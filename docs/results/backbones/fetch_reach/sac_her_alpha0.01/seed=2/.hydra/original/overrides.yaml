@@ -1,0 +1,6 @@
+- env=fetch_reach
+- algo=sac_her
+- algo.alpha_init=0.01
+- seed=2
+- logger=csv
+- trainer.progress_bar=false

@@ -1,0 +1,5 @@
+- env=fetch_reach
+- algo=td3_her
+- seed=0
+- trainer.progress_bar=false
+- trainer.num_threads=1

@@ -1,0 +1,8 @@
+- algo=sac_her
+- env=maze_a
+- curriculum=vds_light
+- seed=0
+- trainer.n_epochs=30
+- resume=auto
+- trainer.progress_bar=False
+- viz.every=0

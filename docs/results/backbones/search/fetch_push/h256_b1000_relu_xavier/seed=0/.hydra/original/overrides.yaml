@@ -1,0 +1,10 @@
+- algo=ddpg_her_fast
+- env=fetch_push
+- env.num_envs=8
+- trainer.n_cycles=25
+- trainer.n_epochs=25
+- trainer.precision=bf16
+- seed=0
+- resume=auto
+- trainer.progress_bar=False
+- viz.every=0

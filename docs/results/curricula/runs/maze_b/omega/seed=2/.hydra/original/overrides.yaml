@@ -1,0 +1,8 @@
+- env=maze_b
+- curriculum=omega
+- seed=2
+- experiment=paper_baselines
+- trainer.n_epochs=50
+- resume=auto
+- trainer.progress_bar=False
+- viz.every=16

@@ -1,0 +1,61 @@
+env:
+  name: fetch_push
+  id: FetchPush-v4
+  num_envs: 2
+  workers: false
+  max_episode_steps: 50
+  n_cycles: 50
+  n_epochs: 100
+algo:
+  name: ddpg
+  hidden: 256
+  layers: 3
+  lr_actor: 0.001
+  lr_critic: 0.001
+  polyak: 0.95
+  gamma: null
+  action_l2: 1.0
+  clip_return: true
+  buffer_size: 1000000
+  replay_memory_budget_gb: 8.0
+  batch_size: 256
+  n_batches: 40
+  her:
+    enabled: true
+    replay_k: 4.0
+    relabel_probability: null
+  normalizer:
+    eps: 0.01
+    clip: 5.0
+    clip_obs: 200.0
+  exploration:
+    random_eps: 0.3
+    noise_eps: 0.2
+curriculum:
+  name: uniform
+  ensemble_size: 3
+  n_candidates: 1000
+  disagreement: identity
+  ensemble_batch_size: 1000
+  ensemble_n_batches: 100
+  ensemble_lr: 0.001
+logger:
+  backend: csv
+  project: vds_torchrl
+  entity: null
+  mode: offline
+  group: null
+  tags: []
+trainer:
+  n_epochs: null
+  n_cycles: null
+  n_test_rollouts: 10
+  progress_bar: false
+  checkpoint_every: 1
+  num_threads: null
+viz:
+  every: 0
+  grid: 41
+seed: 0
+device: auto
+resume: auto

@@ -1,0 +1,6 @@
+- env=fetch_push
+- logger=csv
+- trainer.progress_bar=false
+- seed=0
+- env.n_epochs=100
+- resume=auto

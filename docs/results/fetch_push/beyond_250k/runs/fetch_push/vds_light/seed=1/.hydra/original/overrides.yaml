@@ -1,0 +1,8 @@
+- env=fetch_push
+- curriculum=vds_light
+- seed=1
+- logger=csv
+- trainer.progress_bar=false
+- viz.every=10
+- env.n_epochs=100
+- resume=auto

@@ -1,0 +1,4 @@
+- env=fetch_push
+- logger=csv
+- trainer.progress_bar=false
+- seed=0

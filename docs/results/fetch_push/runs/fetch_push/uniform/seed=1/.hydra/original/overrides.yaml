@@ -1,0 +1,4 @@
+- env=fetch_push
+- logger=csv
+- seed=1
+- trainer.progress_bar=false

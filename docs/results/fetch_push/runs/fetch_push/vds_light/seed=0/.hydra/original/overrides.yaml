@@ -1,0 +1,6 @@
+- env=fetch_push
+- curriculum=vds_light
+- seed=0
+- logger=csv
+- trainer.progress_bar=false
+- viz.every=10

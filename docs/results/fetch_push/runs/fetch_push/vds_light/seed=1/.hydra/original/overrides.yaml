@@ -1,0 +1,6 @@
+- env=fetch_push
+- curriculum=vds_light
+- seed=1
+- logger=csv
+- trainer.progress_bar=false
+- viz.every=10

@@ -1,0 +1,8 @@
+- env=maze_a
+- curriculum=uniform
+- seed=0
+- trainer.n_epochs=30
+- viz.every=10
+- viz.grid=25
+- logger=csv
+- trainer.progress_bar=False

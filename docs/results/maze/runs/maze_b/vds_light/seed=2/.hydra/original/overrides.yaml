@@ -1,0 +1,8 @@
+- env=maze_b
+- curriculum=vds_light
+- seed=2
+- trainer.n_epochs=30
+- viz.every=10
+- viz.grid=25
+- logger=csv
+- trainer.progress_bar=False

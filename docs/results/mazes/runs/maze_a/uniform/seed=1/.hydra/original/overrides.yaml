@@ -1,0 +1,8 @@
+- env=maze_a
+- curriculum=uniform
+- seed=1
+- experiment=paper_baselines
+- trainer.n_epochs=100
+- resume=auto
+- trainer.progress_bar=False
+- viz.every=33

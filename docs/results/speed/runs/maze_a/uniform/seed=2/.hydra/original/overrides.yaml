@@ -1,0 +1,7 @@
+- env=maze_a
+- curriculum=uniform
+- seed=2
+- trainer.n_epochs=30
+- trainer.precision=bf16
+- logger=csv
+- trainer.progress_bar=false

@@ -1,0 +1,7 @@
+- env=maze_a
+- curriculum=vds_light
+- seed=1
+- trainer.n_epochs=30
+- trainer.precision=bf16
+- logger=csv
+- trainer.progress_bar=false
