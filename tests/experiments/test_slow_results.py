@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from vds_torchrl import reproduce, stages
+from vds_torchrl.metrics_file import read_evaluations
 from vds_torchrl.viz.results import read_curve
 
 RESULTS = Path(__file__).parents[2] / "docs" / "results"
@@ -33,6 +34,39 @@ def test_curriculum_zoo_page_has_every_curriculum_at_three_seeds():
             assert int(rows[(maze, curriculum)]["seeds"]) == 3, (maze, curriculum)
             assert int(float(rows[(maze, curriculum)]["final_env_steps"])) == 50_000
     assert (RESULTS / "curricula" / "plots" / "performance_profile.png").is_file()
+
+
+@pytest.mark.slow
+def test_mazes_page_has_the_seeds_of_issue_17_at_100k():
+    """Issue 17: MazeA/B/C at 100k, VDS-light, HER and the paper's GMM teachers at 5 seeds, the others at 3 or more."""
+    assert reproduce.main(["mazes", "--results", str(RESULTS)]) == 0
+    rows = _summary("mazes")
+    five = ("vds_light", "uniform", *stages.GMM_TEACHERS.split(","))
+    for maze in ("maze_a", "maze_b", "maze_c"):
+        for curriculum in stages.ZOO.split(","):
+            want = 5 if curriculum in five else 3
+            assert int(rows[(maze, curriculum)]["seeds"]) >= want, (maze, curriculum)
+            assert int(float(rows[(maze, curriculum)]["final_env_steps"])) == 100_000, (maze, curriculum)
+    assert (RESULTS / "mazes" / "plots" / "performance_profile.png").is_file()
+
+
+@pytest.mark.slow
+def test_fetch_page_has_five_seeds_on_push_three_on_pick_and_place_and_vds_above_her_on_push():
+    """Issue 17 / paper Figure 3: VDS-light and HER at 5 seeds on FetchPush and 3 on PickAndPlace, all to 500k and
+    each evaluated on the stage's 500 common goals; on FetchPush the CIs of P(VDS-light > HER) exclude 0.5 (the
+    page's "reproduced"); PickAndPlace's verdict is judged on docs/results/README.md, not asserted here."""
+    assert reproduce.main(["fetch", "--results", str(RESULTS)]) == 0
+    rows = _summary("fetch")
+    evaluated = [
+        (e["env"], e["curriculum"], e["env_steps"]) for e in read_evaluations(RESULTS / "fetch" / "final_eval.json")
+    ]
+    for env, seeds in (("fetch_push", 5), ("fetch_pick_and_place", 3)):
+        for curriculum in ("vds_light", "uniform"):
+            assert int(rows[(env, curriculum)]["seeds"]) == seeds, (env, curriculum)
+            assert int(float(rows[(env, curriculum)]["final_env_steps"])) == 500_000, (env, curriculum)
+            assert evaluated.count((env, curriculum, 500_000)) == seeds, (env, curriculum)
+    her = rows[("fetch_push", "uniform")]
+    assert float(her["p_improvement_ci_low"]) > 0.5 and float(her["auc_p_improvement_ci_low"]) > 0.5, her
 
 
 @pytest.mark.slow
