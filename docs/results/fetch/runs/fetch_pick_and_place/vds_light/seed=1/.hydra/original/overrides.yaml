@@ -1,0 +1,8 @@
+- env=fetch_pick_and_place
+- curriculum=vds_light
+- seed=1
+- experiment=paper_fetch
+- trainer.n_epochs=100
+- viz.every=0
+- resume=auto
+- trainer.progress_bar=False
