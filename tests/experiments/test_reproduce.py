@@ -276,7 +276,7 @@ def test_every_committed_run_keeps_a_copy_of_its_own_hydra_files():
     from vds_torchrl.trainers.checkpoint import ORIGINAL_HYDRA
 
     results = Path(__file__).parents[2] / "docs" / "results"
-    runs = [p.parent.parent for p in results.glob("**/.hydra/config.yaml") if p.parent.name == ".hydra"]
+    runs = [p.parent.parent for p in results.glob("**/.hydra/config.yaml")]  # .hydra/original/ is not matched
     missing = [
         run.relative_to(results).as_posix() for run in runs if not (run / ORIGINAL_HYDRA / "config.yaml").is_file()
     ]
