@@ -63,6 +63,7 @@ def train(cfg: DictConfig) -> float:
         logged_epochs,
         resolve_checkpoint,
         restore_original_hydra_files,
+        saved_run_config,
         set_aside_metrics,
     )
     from vds_torchrl.viz.callbacks import run_callbacks
@@ -80,7 +81,10 @@ def train(cfg: DictConfig) -> float:
                 if (original := restore_original_hydra_files(run_dir)) is not None:
                     from omegaconf import OmegaConf
 
-                    check_same_run(OmegaConf.load(original), cfg, original)
+                    # read as a checkpoint's config is: an older run's keys are translated to today's first
+                    check_same_run(
+                        saved_run_config(OmegaConf.to_container(OmegaConf.load(original)), original), cfg, original
+                    )
                 print(
                     f"vds-train: nothing left to train: {run_dir} logged its {cfg.trainer.n_epochs} epochs "
                     f"(no {FILENAME} there to extend it)",

@@ -69,6 +69,11 @@ def test_config_of_an_older_checkpoint_gets_todays_defaults(compose, tiny, tmp_p
         evaluate_checkpoint(tmp_path / "alien.pt", episodes=2)
     assert "\n" not in str(err.value)
 
+    save_atomic({k: v for k, v in state.items() if k != "config"}, tmp_path / "configless.pt")
+    with pytest.raises(CheckpointError, match=r"configless\.pt: the checkpoint holds no run config") as err:
+        evaluate_checkpoint(tmp_path / "configless.pt", episodes=2)
+    assert "\n" not in str(err.value)
+
 
 @pytest.mark.parametrize(
     "run", ["maze/runs/maze_b/uniform/seed=0", "maze/runs/maze_b/vds_light/seed=1"], ids=["uniform", "vds_light"]

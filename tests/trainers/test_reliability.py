@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import torch
@@ -252,6 +253,30 @@ def test_resume_auto_in_a_committed_run_folder_keeps_its_metrics(compose, tmp_pa
         assert (tmp_path / stale).read_text().startswith(logged), attempt
         (tmp_path / "checkpoint.pt").unlink()
         (tmp_path / "metrics.jsonl").write_text(logged)  # as committed after the first attempt
+
+
+def test_resume_auto_recognises_a_committed_run_of_an_older_version(tmp_path):
+    """A committed run's ``.hydra/original`` is read as a checkpoint's config is, old-layout keys translated:
+    the early maze runs saved ``trainer.n_cycles: null`` (meaning the env's 10), which today's command of the
+    same overrides spells 10; without the translation ``resume=auto`` refused the run's own command."""
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    committed = Path(__file__).parents[2] / "docs" / "results" / "maze" / "runs" / "maze_a" / "uniform" / "seed=0"
+    run_dir = tmp_path / "run"  # ("=" in a path would need quoting in hydra.run.dir)
+    shutil.copytree(committed, run_dir, ignore=shutil.ignore_patterns("figures"))
+    original = run_dir / ".hydra" / "original" / "config.yaml"
+    assert OmegaConf.load(original).trainer.n_cycles is None  # the old layout this test is about
+    overrides = [o for o in OmegaConf.load(original.parent / "overrides.yaml") if not o.startswith("hydra")]
+    logged = (run_dir / "metrics.jsonl").read_text()
+    env = dict(os.environ, RL_WARNINGS="0")
+    done = subprocess.run(
+        cli(*overrides, "resume=auto", f"hydra.run.dir={run_dir}"), env=env, capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0 and "nothing left to train" in done.stdout, done.stderr[-2000:]
+    assert (run_dir / "metrics.jsonl").read_text() == logged
+    assert (run_dir / ".hydra" / "config.yaml").read_text() == original.read_text()
 
 
 def test_two_resumes_leave_one_row_per_epoch(tmp_path):

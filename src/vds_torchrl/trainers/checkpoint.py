@@ -77,12 +77,19 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
 
 
 def checkpoint_config(state: dict[str, Any], path: str | Path):
-    """The run config saved in a checkpoint, laid over today's schema.
+    """The run config saved in a checkpoint, laid over today's schema (see :func:`saved_run_config`)."""
+    if "config" not in state:
+        raise CheckpointError(f"{path}: the checkpoint holds no run config; it cannot be resumed or evaluated")
+    return saved_run_config(state["config"], path)
 
-    Keys added to the schema since the checkpoint was written get their defaults, and the keys
-    that earlier versions spelt differently are translated (:func:`upgrade_config`), so a run
-    from an older version still resumes and evaluates; any other key the schema does not know
-    is refused in one line.
+
+def saved_run_config(config: Any, path: str | Path):
+    """A run's saved config (a checkpoint's, or a run folder's ``.hydra/original/config.yaml``) over today's schema.
+
+    Keys added to the schema since the run was made get their defaults, and the keys that earlier
+    versions spelt differently are translated (:func:`upgrade_config`), so a run from an older
+    version still resumes, evaluates and is recognised by ``resume=auto``; any other key the
+    schema does not know is refused in one line.
     """
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
@@ -91,7 +98,7 @@ def checkpoint_config(state: dict[str, Any], path: str | Path):
     from vds_torchrl.config import Config
 
     try:
-        saved = upgrade_config(OmegaConf.to_container(OmegaConf.create(state["config"])))
+        saved = upgrade_config(OmegaConf.to_container(OmegaConf.create(config)))
         schema = OmegaConf.structured(Config)
         # the saved algorithm's own schema (TD3/SAC add fields to the base AlgoConfig)
         algo_name = (saved.get("algo") or {}).get("name", "ddpg")
