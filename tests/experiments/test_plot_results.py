@@ -325,3 +325,28 @@ def test_an_extended_run_stays_on_its_line_and_max_steps_cuts_the_curves(tmp_pat
     capsys.readouterr()
     assert pr.main([str(root), "--out", str(tmp_path / "bad"), "--max-steps", "0"]) == 2
     assert capsys.readouterr().err.strip() == "vds-plot: --max-steps must be >= 1, got 0"
+
+
+def test_a_legend_of_long_line_names_stays_inside_the_figure(tmp_path, monkeypatch):
+    """Speed-mode lines ("VDS-light+HER precision=bf16") once ran off both edges of a one-panel figure."""
+    root = tmp_path / "sweep"
+    for name, overrides in (
+        ("plain", []),
+        ("bf16", ["trainer.precision=bf16"]),
+        ("overlap", ["trainer.overlap=true"]),
+        ("compiled", ["trainer.compile=true"]),
+    ):
+        make_run(root, "maze_a", "vds_light", 0, [0.1, 0.2, 0.3, 0.4], overrides=overrides, subdir=f"{name}/seed=0")
+    figures = []
+    real_save = pr.save_figure
+
+    def keep(fig, out_base, formats):
+        fig.canvas.draw()
+        figures.append((fig.bbox, fig.legends[0].get_window_extent(), len(fig.legends[0].get_texts())))
+        return real_save(fig, out_base, formats)
+
+    monkeypatch.setattr(pr, "save_figure", keep)
+    assert pr.main([str(root), "--out", str(tmp_path / "out"), "--no-stats", "--formats", "png"]) == 0
+    (page, legend, entries), *_ = figures
+    assert entries == 4
+    assert page.x0 <= legend.x0 and legend.x1 <= page.x1 and page.y0 <= legend.y0, (page, legend)

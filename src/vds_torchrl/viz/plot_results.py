@@ -227,7 +227,8 @@ def plot_curves(
     # at least 6.5 inches wide so the title fits when there are only one or two panels
     width = max(6.5, 4.0 * ncols)
     n_lines = len({c.line for c in curves})
-    legend_cols = max(1, min(n_lines, int(width / 2.0)))  # ~2 inches per entry: long names stay inside
+    entry_in = max(2.0, 0.6 + 0.075 * max(len(c.line) for c in curves))  # inches per legend entry at 10 pt
+    legend_cols = max(1, min(n_lines, int(width / entry_in)))  # long names wrap to more rows, not off the page
     legend_h = 0.25 + 0.25 * math.ceil(n_lines / legend_cols)  # inches kept free under the panels
     height = 3.1 * nrows + legend_h
     fig, axes = plt.subplots(nrows, ncols, figsize=(width, height), squeeze=False)
