@@ -82,9 +82,7 @@ def train(cfg: DictConfig) -> float:
                     from omegaconf import OmegaConf
 
                     # read as a checkpoint's config is: an older run's keys are translated to today's first
-                    check_same_run(
-                        saved_run_config(OmegaConf.to_container(OmegaConf.load(original)), original), cfg, original
-                    )
+                    check_same_run(saved_run_config(OmegaConf.load(original), original), cfg, original)
                 print(
                     f"vds-train: nothing left to train: {run_dir} logged its {cfg.trainer.n_epochs} epochs "
                     f"(no {FILENAME} there to extend it)",
