@@ -10,9 +10,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
+from torch.utils._python_dispatch import TorchDispatchMode
+from torch.utils.flop_counter import flop_registry
 
 from vds_torchrl.machine import machine_info  # noqa: F401 (the scripts import it from here)
 
@@ -64,3 +68,46 @@ def write_result(result: dict, path: Path, quick: bool) -> Path:
     path.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {path}")
     return path
+
+
+def gemm_flops_per_s(dtype: torch.dtype, device: str = "cpu", n: int = 2048, reps: int = 10) -> float:
+    """Measured rate of a large square matrix product in ``dtype`` (the FLOP rooflines' ceiling)."""
+    a = torch.randn(n, n, device=device, dtype=dtype)
+    b = torch.randn(n, n, device=device, dtype=dtype)
+    for _ in range(2):
+        a @ b
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        a @ b
+        if device != "cpu":
+            torch.cuda.synchronize()
+        best = min(best, time.perf_counter() - t0)
+    return 2.0 * n**3 / best
+
+
+class _MatmulFlops(TorchDispatchMode):
+    """Sums torch's own FLOP formulas (``torch.utils.flop_counter``) over the aten ops that run inside it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.flops = 0
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        kwargs = kwargs or {}
+        out = func(*args, **kwargs)
+        formula = flop_registry.get(func._overloadpacket)
+        if formula is not None:
+            self.flops += formula(*args, **kwargs, out_val=out)
+        return out
+
+
+def count_matmul_flops(fn: Callable[[], object]) -> int:
+    """FLOPs of the matrix products (mm, addmm, bmm, ...) that ``fn()`` runs, forward and backward alike.
+
+    Counted on the production code path as it executes, vmapped ensembles included. Our own dispatch mode
+    because ``FlopCounterMode``'s module tracker tests modules for truth, which tensordict's modules refuse.
+    """
+    with _MatmulFlops() as counter:
+        fn()
+    return counter.flops

@@ -52,7 +52,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from _common import benchmark_parser, machine_info, results_path, set_threads, write_result
+from _common import benchmark_parser, gemm_flops_per_s, machine_info, results_path, set_threads, write_result
 
 ENV_ID = "FetchPush-v4"
 T = 50
@@ -61,7 +61,9 @@ STEPS_PER_CYCLE = NUM_ENVS * T  # 100
 UPDATES_PER_CYCLE = 40
 BATCH = 256
 HIDDEN, LAYERS = 256, 3
-TARGET_VS_SB3 = 2.0
+TARGET_VS_SB3 = 2.0  # fp32 eager (the architecture issue's)
+# issue 13's, for the fastest mode: ours / SB3 and ours / the FLOP roofline of the mode's precision
+TARGET_MODE_VS_SB3, TARGET_MODE_VS_FLOP_ROOFLINE = 3.0, 0.8
 # modes measured: trainer.precision, "+compile" adds trainer.compile=true, "+overlap" trainer.overlap=true
 MODES = ("fp32", "bf16", "fp32+compile", "bf16+compile", "fp32+overlap")
 # other backbones, each with its own preset's settings (SAC: the paper's batch 1000), fp32, same schedule
@@ -394,22 +396,6 @@ def update_flops(obs_dim: int, goal_dim: int, act_dim: int, batch: int = BATCH) 
     return 6 * f_critic + 4 * f_actor
 
 
-def gemm_flops_per_s(dtype: torch.dtype, device: str, n: int = 2048, reps: int = 10) -> float:
-    """Measured rate of a large square matrix product in ``dtype`` (the FLOP roofline's ceiling)."""
-    a = torch.randn(n, n, device=device, dtype=dtype)
-    b = torch.randn(n, n, device=device, dtype=dtype)
-    for _ in range(2):
-        a @ b
-    best = float("inf")
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        a @ b
-        if device != "cpu":
-            torch.cuda.synchronize()
-        best = min(best, time.perf_counter() - t0)
-    return 2.0 * n**3 / best
-
-
 def flop_roofline(t_env: float, flops: float, rate: float) -> float:
     """``100 / (100 * t_env + 40 * update_flops / gemm_flops_per_s)``: env steps/s if updates ran at the GEMM rate."""
     return STEPS_PER_CYCLE / (STEPS_PER_CYCLE * t_env + UPDATES_PER_CYCLE * flops / rate)
@@ -644,6 +630,12 @@ def main() -> None:
     result["ratio_mode_vs_flop_roofline"] = result["modes"][result["mode"]] / flop_roofline(
         t_env_med, flops, gemm[fastest_precision]
     )
+    result["target_ratio_mode_vs_flop_roofline"] = TARGET_MODE_VS_FLOP_ROOFLINE
+    mode_key = "env_steps_per_s" if result["mode"] == "fp32" else f"{result['mode']}_env_steps_per_s"
+    result["ratio_mode_vs_sb3"] = (
+        statistics.median(paired(mode_key, "sb3_env_steps_per_s")) if sb3 is not None else None
+    )
+    result["target_ratio_mode_vs_sb3"] = TARGET_MODE_VS_SB3
     for name in backbones:  # sac_her_env_steps_per_s, td3_her_env_steps_per_s beside DDPG's env_steps_per_s
         result[f"{name}_env_steps_per_s"] = med[f"{name}_env_steps_per_s"]
         result[f"ratio_{name}_vs_ddpg"] = statistics.median(paired(f"{name}_env_steps_per_s", "env_steps_per_s"))
@@ -744,6 +736,15 @@ def main() -> None:
         + ", ".join(f"{n} {v:.1f}" for n, v in result["modes"].items())
         + "".join(f"; {n}/fp32 {result[f'ratio_{n}_vs_fp32']:.2f}x" for n in modes)
         + f"; fastest: {result['mode']}"
+    )
+    print(
+        f"fastest mode ({result['mode']}): ours/FLOP roofline of its precision {result['ratio_mode_vs_flop_roofline']:.2f}"
+        f" (target >= {TARGET_MODE_VS_FLOP_ROOFLINE})"
+        + (
+            f", ours/sb3 {result['ratio_mode_vs_sb3']:.2f} (target >= {TARGET_MODE_VS_SB3})"
+            if result["ratio_mode_vs_sb3"] is not None
+            else ", ours/sb3 not measured (no SB3)"
+        )
     )
     print(
         "backbones (fp32, own presets): "

@@ -26,8 +26,13 @@
    curriculum time scaled by 10; the full mode runs 15 whole cycles each
    after a warm-up round).
 
-   ``--precision``, ``--compile`` and ``--overlap`` set the trainers' mode (``trainer.overlap``:
-   cycles timed in a row plus the wait for the episodes in flight, the evaluation apart).
+3. ``flop_roofline``: per precision, the two ratios of a loop whose matrix products all ran at the
+   rate of a 2048^3 product measured in this run (``flop_roofline_ratios``), one core and two; the
+   products' FLOPs (DDPG update, ensemble update, proposal) are counted on the production code path
+   as it runs. ``achieved_gflops_per_s``: what the measured loop reached, per kind of update.
+
+``--precision``, ``--compile`` and ``--overlap`` set the trainers' mode (``trainer.overlap``: cycles
+timed in a row plus the wait for the episodes in flight, the evaluation apart).
 
     python benchmarks/vds_overhead.py [--quick] [--threads N] [--out PATH] [--overlap]
 
@@ -50,12 +55,21 @@ from tensordict import TensorDict
 from torch import nn
 from torchrl.envs import TransformedEnv
 
-from _common import benchmark_parser, machine_info, results_path, set_threads, write_result
+from _common import (
+    benchmark_parser,
+    count_matmul_flops,
+    gemm_flops_per_s,
+    machine_info,
+    results_path,
+    set_threads,
+    write_result,
+)
 
 ENV_ID, ENV_NAME = "FetchPush-v4", "fetch_push"
 NUM_ENVS, N_CANDIDATES, MEMBERS = 2, 1000, 3
 N_CYCLES_EPOCH, N_TEST_ROLLOUTS = 50, 10
 TARGET_PROPOSAL_VS_ROOFLINE = 1.3
+TARGET_RATIO_PAPER, TARGET_RATIO_LIGHT = 2.0, 1.3
 
 
 def compose_cfg(curriculum: str, overrides: list[str]):
@@ -172,6 +186,7 @@ def bench_proposal(n_calls: int) -> dict:
             fn()
             times[name].append((time.perf_counter() - t0) * 1e3)
     tenv.close()
+    flops = count_matmul_flops(fns["proposal"])
     med = {k: statistics.median(v) for k, v in times.items()}
     mins = {k: min(v) for k, v in times.items()}
     roof = min(med["roofline_loop"], med["roofline_bmm"])
@@ -179,6 +194,7 @@ def bench_proposal(n_calls: int) -> dict:
         "proposal_ms": med["proposal"],
         "proposal_roofline_ms": roof,
         "proposal_vs_roofline": med["proposal"] / roof,
+        "proposal_gflop": flops / 1e9,
         "proposal_detail_ms": {"median": med, "min": mins, "calls": n_calls},
     }
 
@@ -281,6 +297,7 @@ def bench_epochs(
                 eval_s[k].append(m["time/eval_s"])  # one test rollout of the NUM_ENVS eval envs
                 for p in parts[k]:
                     parts[k][p].append(m[f"time/{p}_s"] / n_cycles)
+        update_gflop = counted_update_gflop(trainers, scale["paper"])
         for t in trainers.values():
             t.close()
     # evaluation is the same for every curriculum (uniform goals, no ensemble): one pooled estimate
@@ -294,8 +311,74 @@ def bench_epochs(
         "cycle_parts_s_median": {k: {p: statistics.median(v) for p, v in d.items()} for k, d in parts.items()},
         "test_rollout_s": eval_one,
         "measured_cycles_per_curriculum": rounds * n_cycles,
+        "update_gflop": update_gflop,
         "paper_update_scale": paper_update_scale,
     }
+
+
+def counted_update_gflop(trainers: dict, paper_update_scale: int) -> dict[str, float]:
+    """Matrix-product GFLOP of one production update, counted as it runs: the DDPG update (``ddpg``, the
+    uniform trainer's) and the ensemble's update of all K members (``paper``, ``light``), each with the
+    updates per cycle that multiply it (``n_*``). Run after the timing: it steps the optimisers once more."""
+    uni = trainers["uniform"]
+    out = {
+        "ddpg": count_matmul_flops(lambda: uni.agent.update(uni.replay.sample())) / 1e9,
+        "n_ddpg": uni.cfg.algo.n_batches,
+    }
+    for name in ("paper", "light"):
+        cur, replay = trainers[name].curriculum, trainers[name].replay
+        batch = cur._sample(replay, torch.arange(len(replay)), cur.batch_size)
+        out[name] = count_matmul_flops(lambda c=cur, b=batch: c._losses(b)["loss_value"].backward()) / 1e9
+        cur.optimizer.zero_grad(set_to_none=True)
+        out[f"n_{name}"] = cur.n_batches * (paper_update_scale if name == "paper" else 1)  # the preset's own
+    return out
+
+
+def flop_roofline_ratios(epochs: dict, proposal_gflop: float, gflops_per_s: float) -> dict[str, float]:
+    """``epoch_time_ratio_{paper,light}`` of a loop whose matrix products all ran at the large-GEMM rate.
+
+    Updates and proposal cost their counted FLOPs at the rate of a 2048^3 product; collection and test
+    rollouts keep their measured times (production's, which only lengthens the HER epoch of the
+    denominator). If every kind of update ran at one same fraction of the rate, the ratio would only be
+    higher (it grows as the fraction falls), so a target below these figures is out of reach here unless
+    the HER updates run at a lower fraction of the rate than the ensemble's. ``serial``: one core does
+    everything, as in every mode but overlap. ``two_cores``: each cycle's collection (with the proposal),
+    DDPG updates and ensemble updates split ideally over two cores, for VDS and for HER alike: a cycle
+    takes at least half its work and at least its longest piece.
+    """
+    u = epochs["update_gflop"]
+    collect = epochs["cycle_parts_s_median"]["uniform"]["collect"]
+    tests = N_TEST_ROLLOUTS * epochs["test_rollout_s"]
+    ddpg = u["n_ddpg"] * u["ddpg"] / gflops_per_s
+    proposal = proposal_gflop / gflops_per_s  # one reset of the training envs per cycle
+
+    def epoch(pieces: list[float], cores: int) -> float:
+        cycle = sum(pieces) if cores == 1 else max(sum(pieces) / 2, *pieces)
+        return N_CYCLES_EPOCH * cycle + tests
+
+    out = {}
+    for cores, mode in ((1, "serial"), (2, "two_cores")):
+        her = epoch([collect, ddpg], cores)
+        for name in ("paper", "light"):
+            ensemble = u[f"n_{name}"] * u[name] / gflops_per_s
+            out[f"epoch_time_ratio_{name}_{mode}"] = epoch([collect + proposal, ddpg, ensemble], cores) / her
+    return out
+
+
+def gemm_rate_needed(epochs: dict, proposal_gflop: float, name: str, target: float) -> float:
+    """GFLOP/s at which the serial ``flop_roofline_ratios`` of ``name`` would equal ``target``.
+
+    Solves ``50 (c + (d + e + p) / R) + T = target * (50 (c + d / R) + T)`` for ``R``: collection ``c`` and
+    test rollouts ``T`` at their measured times, ``d``, ``e``, ``p`` the counted GFLOP per cycle of the DDPG
+    updates, the ensemble's updates and the proposal.
+    """
+    u = epochs["update_gflop"]
+    fixed = (
+        epochs["cycle_parts_s_median"]["uniform"]["collect"]
+        + N_TEST_ROLLOUTS * epochs["test_rollout_s"] / N_CYCLES_EPOCH
+    )
+    d, e = u["n_ddpg"] * u["ddpg"], u[f"n_{name}"] * u[name]
+    return (e + proposal_gflop - (target - 1) * d) / ((target - 1) * fixed)
 
 
 def main() -> None:
@@ -334,6 +417,59 @@ def main() -> None:
         f"(estimated epochs {', '.join(f'{k} {v:.1f} s' for k, v in epochs['epoch_s_estimate'].items())})",
         flush=True,
     )
+    from vds_torchrl.modules.precision import bf16_is_fast
+
+    # emulated bf16 (no AMX/AVX512-BF16) runs a 2048^3 product for minutes: a 512^3 one gives its rate
+    bf16_size = {} if bf16_is_fast(torch.device("cpu")) else {"n": 512, "reps": 3}
+    gemm = {
+        "fp32": gemm_flops_per_s(torch.float32) / 1e9,
+        "bf16": gemm_flops_per_s(torch.bfloat16, **bf16_size) / 1e9,
+    }
+    roofline = {
+        p: {"gemm_gflops_per_s": rate, **flop_roofline_ratios(epochs, proposal["proposal_gflop"], rate)}
+        for p, rate in gemm.items()
+    }
+    # the GEMM rate at which a serial loop at that rate would meet each target
+    roofline["gemm_gflops_per_s_needed"] = {
+        name: gemm_rate_needed(epochs, proposal["proposal_gflop"], name, target)
+        for name, target in (("paper", TARGET_RATIO_PAPER), ("light", TARGET_RATIO_LIGHT))
+    }
+    u = epochs["update_gflop"]
+    parts = epochs["cycle_parts_s_median"]
+    # what the loop reached, in the run's precision: counted GFLOP over the timed part (its sampling included)
+    achieved = {
+        "ddpg_updates": u["n_ddpg"] * u["ddpg"] / parts["uniform"]["update"],
+        "ensemble_paper": u["n_paper"] * u["paper"] / parts["paper"]["curriculum"],
+        "ensemble_light": u["n_light"] * u["light"] / parts["light"]["curriculum"],
+    }
+    print(
+        f"counted GFLOP per cycle: DDPG {u['n_ddpg']} x {u['ddpg']:.3f}, ensemble paper {u['n_paper']} x "
+        f"{u['paper']:.3f}, light {u['n_light']} x {u['light']:.3f}; proposal {proposal['proposal_gflop']:.3f}",
+        flush=True,
+    )
+    for p, r in roofline.items():
+        if p == "gemm_gflops_per_s_needed":
+            continue
+        print(
+            f"ratios at the GEMM rate ({p}, GEMM {r['gemm_gflops_per_s']:.0f} GFLOP/s): paper x"
+            f"{r['epoch_time_ratio_paper_serial']:.2f} serial / x{r['epoch_time_ratio_paper_two_cores']:.2f} "
+            f"two cores (target <= {TARGET_RATIO_PAPER}), light x{r['epoch_time_ratio_light_serial']:.2f} / "
+            f"x{r['epoch_time_ratio_light_two_cores']:.2f} (target <= {TARGET_RATIO_LIGHT})",
+            flush=True,
+        )
+    need = roofline["gemm_gflops_per_s_needed"]
+    print(
+        f"a serial loop at the GEMM rate meets the targets from {need['paper']:.0f} GFLOP/s (paper) and "
+        f"{need['light']:.0f} GFLOP/s (light)",
+        flush=True,
+    )
+    print(
+        f"reached ({args.precision}): "
+        + ", ".join(
+            f"{k} {v:.0f} GFLOP/s ({v / gemm[args.precision]:.2f} of the GEMM rate)" for k, v in achieved.items()
+        ),
+        flush=True,
+    )
     result = {
         "proposal_ms": proposal["proposal_ms"],
         "proposal_roofline_ms": proposal["proposal_roofline_ms"],
@@ -341,6 +477,11 @@ def main() -> None:
         "target_proposal_vs_roofline": TARGET_PROPOSAL_VS_ROOFLINE,
         "epoch_time_ratio_paper": epochs["epoch_time_ratio_paper"],
         "epoch_time_ratio_light": epochs["epoch_time_ratio_light"],
+        "target_epoch_time_ratio_paper": TARGET_RATIO_PAPER,
+        "target_epoch_time_ratio_light": TARGET_RATIO_LIGHT,
+        # the two ratios of a loop at the GEMM rate of each precision (flop_roofline_ratios)
+        "flop_roofline": roofline,
+        "achieved_gflops_per_s": achieved,  # in the run's precision, against flop_roofline[precision]
         "detail": {
             **proposal["proposal_detail_ms"],
             **{k: v for k, v in epochs.items() if not k.startswith("epoch_time")},
