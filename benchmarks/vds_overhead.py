@@ -34,7 +34,7 @@
 ``--precision``, ``--compile`` and ``--overlap`` set the trainers' mode (``trainer.overlap``: cycles
 timed in a row plus the wait for the episodes in flight, the evaluation apart).
 
-    python benchmarks/vds_overhead.py [--quick] [--threads N] [--out PATH] [--overlap]
+    python benchmarks/vds_overhead.py [--quick] [--threads N] [--out PATH] [--overlap] [--device cuda]
 
 Runs on one torch thread by default (the paper trains on 1 CPU); ``--threads 0`` keeps
 torch's default.
@@ -134,7 +134,7 @@ def make_roofline(agent, ensemble, max_u: float):
     return loop, bmm
 
 
-def bench_proposal(n_calls: int) -> dict:
+def bench_proposal(n_calls: int, device: str = "cpu") -> dict:
     from vds_torchrl.curriculum.vds import VDSGoalTransform
     from vds_torchrl.envs.factory import make_env
     from vds_torchrl.keys import DEFAULT_KEYS as K
@@ -142,16 +142,16 @@ def bench_proposal(n_calls: int) -> dict:
     from vds_torchrl.trainers.builders import make_agent
 
     torch.manual_seed(0)
-    cfg = compose_cfg("vds", ["device=cpu"])
-    env = make_env(ENV_ID, num_envs=NUM_ENVS, seed=0)
-    agent = make_agent(cfg, env, 0.98, torch.device("cpu"))
+    cfg = compose_cfg("vds", [f"device={device}"])
+    env = make_env(ENV_ID, num_envs=NUM_ENVS, seed=0, device=device)
+    agent = make_agent(cfg, env, 0.98, torch.device(device))
     a = cfg.algo
     ensemble = EnsembleQFunction(
         env.observation_dim, env.goal_dim, env.action_dim, env.max_action, MEMBERS, a.hidden, a.layers
-    )
+    ).to(device)
     # non-trivial normaliser statistics, as after some training
-    obs = torch.randn(MEMBERS, 500, env.observation_dim) * 0.1 + 1.0
-    goal = torch.randn(MEMBERS, 500, env.goal_dim) * 0.1 + 1.0
+    obs = torch.randn(MEMBERS, 500, env.observation_dim, device=device) * 0.1 + 1.0
+    goal = torch.randn(MEMBERS, 500, env.goal_dim, device=device) * 0.1 + 1.0
     ensemble.normalizer.update(obs, goal)
     agent.normalizer.module.update(obs[0], goal[0])
     transform = VDSGoalTransform(ensemble, agent.policy, N_CANDIDATES)
@@ -184,6 +184,8 @@ def bench_proposal(n_calls: int) -> dict:
         for name, fn in fns.items():
             t0 = time.perf_counter()
             fn()
+            if device != "cpu":  # CUDA kernels run asynchronously: time them to completion
+                torch.cuda.synchronize()
             times[name].append((time.perf_counter() - t0) * 1e3)
     tenv.close()
     flops = count_matmul_flops(fns["proposal"])
@@ -209,6 +211,7 @@ def make_trainer(
     precision: str = "fp32",
     compile: bool = False,
     overlap: bool = False,
+    device: str = "cpu",
 ):
     from vds_torchrl.trainers import Trainer
 
@@ -217,7 +220,7 @@ def make_trainer(
         f"trainer.precision={precision}",
         f"trainer.compile={compile}",
         f"trainer.overlap={overlap}",
-        "device=cpu",
+        f"device={device}",
         "seed=0",
         f"trainer.n_cycles={n_cycles}",
         "trainer.n_epochs=1000",
@@ -262,6 +265,7 @@ def bench_epochs(
     precision: str = "fp32",
     compile: bool = False,
     overlap: bool = False,
+    device: str = "cpu",
 ) -> dict:
     """Interleaved cycles of the three curricula; ``paper_update_scale > 1`` runs the paper preset with
     ``1 / scale`` of its ensemble updates and multiplies its curriculum time back (each update costs the
@@ -276,7 +280,7 @@ def bench_epochs(
         scale["paper"] = paper_update_scale
     with tempfile.TemporaryDirectory() as tmp:
         trainers = {
-            k: make_trainer(c, os.path.join(tmp, k), n_cycles, threads, extra[k], precision, compile, overlap)
+            k: make_trainer(c, os.path.join(tmp, k), n_cycles, threads, extra[k], precision, compile, overlap, device)
             for k, c in names.items()
         }
         for t in trainers.values() if warmup else ():  # warm-up round (first-call costs, buffer fill)
@@ -378,7 +382,7 @@ def gemm_rate_needed(epochs: dict, proposal_gflop: float, name: str, target: flo
         + N_TEST_ROLLOUTS * epochs["test_rollout_s"] / N_CYCLES_EPOCH
     )
     d, e = u["n_ddpg"] * u["ddpg"], u[f"n_{name}"] * u[name]
-    return (e + proposal_gflop - (target - 1) * d) / ((target - 1) * fixed)
+    return max(0.0, (e + proposal_gflop - (target - 1) * d) / ((target - 1) * fixed))  # 0: met at any rate
 
 
 def main() -> None:
@@ -389,11 +393,12 @@ def main() -> None:
     )
     parser.add_argument("--compile", action="store_true", help="trainer.compile=true for the epoch ratios")
     parser.add_argument("--overlap", action="store_true", help="trainer.overlap=true for the epoch ratios")
+    parser.add_argument("--device", default="cpu", help="device of the trainers and the proposal (default cpu)")
     args = parser.parse_args()
     set_threads(args.threads)
     load_start = os.getloadavg()[0]
     t0 = time.perf_counter()
-    proposal = bench_proposal(n_calls=10 if args.quick else 100)
+    proposal = bench_proposal(n_calls=10 if args.quick else 100, device=args.device)
     print(
         f"proposal {proposal['proposal_ms']:.1f} ms per reset (2 envs x {N_CANDIDATES} candidates, K={MEMBERS}); "
         f"roofline {proposal['proposal_roofline_ms']:.1f} ms; ratio {proposal['proposal_vs_roofline']:.2f} "
@@ -410,6 +415,7 @@ def main() -> None:
         precision=args.precision,
         compile=args.compile,
         overlap=args.overlap,
+        device=args.device,
     )
     print(
         f"epoch time vs uniform: paper preset x{epochs['epoch_time_ratio_paper']:.2f}, "
@@ -420,10 +426,10 @@ def main() -> None:
     from vds_torchrl.modules.precision import bf16_is_fast
 
     # emulated bf16 (no AMX/AVX512-BF16) runs a 2048^3 product for minutes: a 512^3 one gives its rate
-    bf16_size = {} if bf16_is_fast(torch.device("cpu")) else {"n": 512, "reps": 3}
+    bf16_size = {} if bf16_is_fast(torch.device(args.device)) else {"n": 512, "reps": 3}
     gemm = {
-        "fp32": gemm_flops_per_s(torch.float32) / 1e9,
-        "bf16": gemm_flops_per_s(torch.bfloat16, **bf16_size) / 1e9,
+        "fp32": gemm_flops_per_s(torch.float32, args.device) / 1e9,
+        "bf16": gemm_flops_per_s(torch.bfloat16, args.device, **bf16_size) / 1e9,
     }
     roofline = {
         p: {"gemm_gflops_per_s": rate, **flop_roofline_ratios(epochs, proposal["proposal_gflop"], rate)}
@@ -490,6 +496,7 @@ def main() -> None:
         "precision": args.precision,  # of the epoch ratios; the proposal latency above is fp32
         "compile": args.compile,  # trainer.compile of the epoch ratios
         "overlap": args.overlap,  # trainer.overlap of the epoch ratios
+        "device": args.device,
         "env": ENV_ID,
         "num_envs": NUM_ENVS,
         "n_candidates": N_CANDIDATES,
