@@ -134,11 +134,12 @@ def make_roofline(agent, ensemble, max_u: float):
     return loop, bmm
 
 
-def bench_proposal(n_calls: int, device: str = "cpu") -> dict:
+def bench_proposal(n_calls: int, device: str = "cpu", precision: str = "fp32") -> dict:
     from vds_torchrl.curriculum.vds import VDSGoalTransform
     from vds_torchrl.envs.factory import make_env
     from vds_torchrl.keys import DEFAULT_KEYS as K
     from vds_torchrl.modules.ensemble import EnsembleQFunction
+    from vds_torchrl.modules.precision import resolve_precision
     from vds_torchrl.trainers.builders import make_agent
 
     torch.manual_seed(0)
@@ -154,7 +155,8 @@ def bench_proposal(n_calls: int, device: str = "cpu") -> dict:
     goal = torch.randn(MEMBERS, 500, env.goal_dim, device=device) * 0.1 + 1.0
     ensemble.normalizer.update(obs, goal)
     agent.normalizer.module.update(obs[0], goal[0])
-    transform = VDSGoalTransform(ensemble, agent.policy, N_CANDIDATES)
+    autocast = resolve_precision(precision, torch.device(device))  # the proposal's and its reference's
+    transform = VDSGoalTransform(ensemble, agent.policy, N_CANDIDATES, autocast=autocast)
     tenv = TransformedEnv(env, transform)
     reset_td = env.reset()
     source = reset_td.empty()
@@ -162,14 +164,23 @@ def bench_proposal(n_calls: int, device: str = "cpu") -> dict:
     cand = env.sample_goal_candidates(N_CANDIDATES)
     s0 = reset_td[K.observation].unsqueeze(1).expand(-1, N_CANDIDATES, -1).reshape(-1, env.observation_dim)
     g = cand.reshape(-1, env.goal_dim)
-    loop, bmm = make_roofline(agent, ensemble, env.max_action)
+    loop_plain, bmm_plain = make_roofline(agent, ensemble, env.max_action)
 
-    # sanity: all three compute the same Q values
-    with torch.no_grad():
+    def loop(obs, goal):
+        with autocast():
+            return loop_plain(obs, goal).float()
+
+    def bmm(obs, goal):
+        with autocast():
+            return bmm_plain(obs, goal).float()
+
+    # sanity: all three compute the same Q values (bf16: to its 8-bit mantissa, Q values in [-50, 0])
+    with torch.no_grad(), autocast():
         td = TensorDict({K.observation: s0, K.desired_goal: g}, [s0.shape[0]])
         q = ensemble(s0, g, agent.policy(td)[K.action])
-    torch.testing.assert_close(loop(s0, g), q, rtol=1e-4, atol=1e-4)
-    torch.testing.assert_close(bmm(s0, g), q, rtol=1e-4, atol=1e-4)
+    tol = {"rtol": 1e-4, "atol": 1e-4} if autocast.dtype is None else {"rtol": 5e-2, "atol": 5e-2}
+    torch.testing.assert_close(loop(s0, g), q, **tol)
+    torch.testing.assert_close(bmm(s0, g), q, **tol)
 
     fns = {
         "proposal": lambda: transform._reset(source, reset_td.clone()),
@@ -389,7 +400,10 @@ def main() -> None:
     # threads 1 by default: the paper's 1-CPU setting, immune to OpenMP oversubscription on a shared machine
     parser = benchmark_parser("vds_overhead", __doc__, "few calls and cycles (under a minute)")
     parser.add_argument(
-        "--precision", default="fp32", choices=["fp32", "bf16"], help="trainer.precision of the epoch ratios"
+        "--precision",
+        default="fp32",
+        choices=["fp32", "bf16"],
+        help="trainer.precision of the epoch ratios and of the proposal (and its reference)",
     )
     parser.add_argument("--compile", action="store_true", help="trainer.compile=true for the epoch ratios")
     parser.add_argument("--overlap", action="store_true", help="trainer.overlap=true for the epoch ratios")
@@ -398,7 +412,7 @@ def main() -> None:
     set_threads(args.threads)
     load_start = os.getloadavg()[0]
     t0 = time.perf_counter()
-    proposal = bench_proposal(n_calls=10 if args.quick else 100, device=args.device)
+    proposal = bench_proposal(n_calls=10 if args.quick else 100, device=args.device, precision=args.precision)
     print(
         f"proposal {proposal['proposal_ms']:.1f} ms per reset (2 envs x {N_CANDIDATES} candidates, K={MEMBERS}); "
         f"roofline {proposal['proposal_roofline_ms']:.1f} ms; ratio {proposal['proposal_vs_roofline']:.2f} "
@@ -493,7 +507,7 @@ def main() -> None:
             **{k: v for k, v in epochs.items() if not k.startswith("epoch_time")},
         },
         "quick": args.quick,
-        "precision": args.precision,  # of the epoch ratios; the proposal latency above is fp32
+        "precision": args.precision,  # of the epoch ratios and of the proposal and its reference
         "compile": args.compile,  # trainer.compile of the epoch ratios
         "overlap": args.overlap,  # trainer.overlap of the epoch ratios
         "device": args.device,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import pytest
 import torch
+from torch import nn
+from torch.utils._python_dispatch import TorchDispatchMode
 from torchrl.objectives import SoftUpdate
 
 from vds_torchrl.modules.ensemble import EnsembleQFunction
@@ -75,9 +77,12 @@ def loop_reference(e: EnsembleQFunction, obs, goal, action, per_member: bool, ta
     return torch.stack(outs)
 
 
+@pytest.mark.parametrize("vmapped", [False, True])
 @pytest.mark.parametrize("per_member", [False, True])
-def test_vectorised_forward_equals_member_loop(per_member: bool) -> None:
+def test_vectorised_forward_equals_member_loop(per_member: bool, vmapped: bool) -> None:
     e = make_ensemble()
+    if vmapped:
+        e._linear_keys = None
     fit_normalizer(e)
     lead = (K,) if per_member else ()
     obs, goal = torch.randn(*lead, 7, 3, OBS) * 3, torch.randn(*lead, 7, 3, GOAL)
@@ -89,19 +94,31 @@ def test_vectorised_forward_equals_member_loop(per_member: bool) -> None:
     torch.testing.assert_close(q, ref, rtol=1e-5, atol=1e-5)
 
 
-def test_forward_is_one_call_not_a_member_loop(monkeypatch) -> None:
+class _MatmulCalls(TorchDispatchMode):
+    """Counts the matrix products (any aten mm/bmm/addmm/baddbmm) that run inside it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls, self.adds = 0, 0
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        name = func._overloadpacket.__name__
+        self.calls += name in ("mm", "bmm", "addmm", "baddbmm")
+        self.adds += name in ("add", "add_")
+        return func(*args, **(kwargs or {}))
+
+
+@pytest.mark.parametrize("vmapped", [False, True])
+def test_forward_is_one_call_not_a_member_loop(vmapped: bool) -> None:
     e = make_ensemble()
-    calls = []
-    original = QNet.forward
-
-    def counting(self, x, action):
-        calls.append(x.shape)
-        return original(self, x, action)
-
-    monkeypatch.setattr(QNet, "forward", counting)
-    e(torch.randn(10, OBS), torch.randn(10, GOAL), torch.randn(10, ACT))
-    # vmap traces the member network once for all K members (a loop would call it K times)
-    assert len(calls) == 1
+    if vmapped:  # the path of a member net that is not a plain Linear/ReLU stack
+        e._linear_keys = None
+    with _MatmulCalls() as counter, torch.no_grad():
+        e(torch.randn(10, OBS), torch.randn(10, GOAL), torch.randn(10, ACT))
+    # one batched product per layer for all K members (a member loop would run K per layer)
+    assert counter.calls == sum(isinstance(m, nn.Linear) for m in e.member(0).modules())
+    if not vmapped:  # the stacked path adds each bias inside its product (vmap adds it apart: slower)
+        assert counter.adds == 0
 
 
 def test_member_normalizers_are_independent() -> None:

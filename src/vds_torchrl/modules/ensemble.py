@@ -4,8 +4,10 @@ Each member has the critic's architecture (:class:`~vds_torchrl.modules.networks
 its own random initialisation, its own running obs/goal normaliser and its own target
 network. The K members' parameters live stacked along a leading member dimension (a
 ``TensorDictParams`` built with ``TensorDict.from_modules``) and are run through
-``torch.vmap`` over a parameter-free template of one member, so a forward costs one
-batched call whatever K is.
+one batched call whatever K is: a stacked ``baddbmm`` per layer (the member net is a plain
+Linear/ReLU stack), or ``torch.vmap`` over a parameter-free template of one member for any
+other architecture. The stacked form is ours because vmap lowers each Linear to a ``bmm`` plus a
+separate bias ``add``: 1.3-2x slower in bf16 (``benchmarks/vds_overhead.py``'s proposal reference).
 
 Inputs are either *shared* by all members (``[*batch, dim]``: goal proposal, where every
 member scores the same candidates) or *per member* (``[K, *batch, dim]``: training, where
@@ -69,10 +71,27 @@ class EnsembleQFunction(nn.Module):
         # _modules so it is neither saved nor moved (its "meta" tensors are always replaced)
         self.__dict__["_template"] = copy.deepcopy(members[0]).to("meta")
         self.normalizer = ObsGoalNormalizer(obs_dim, goal_dim, eps, clip, clip_obs, num_members=num_members)
+        # the Linear layers in order, when the member is a plain Linear/ReLU stack (else None: vmap)
+        mlp = list(self._template.mlp)
+        plain = all(isinstance(m, (nn.Linear, nn.ReLU)) for m in mlp) and isinstance(mlp[-1], nn.Linear)
+        self._linear_keys = [("mlp", str(i)) for i, m in enumerate(mlp) if isinstance(m, nn.Linear)] if plain else None
 
     def _member_forward(self, params: TensorDict, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         with params.to_module(self._template):
             return self._template(x, action)
+
+    def _stacked_forward(self, params: TensorDict, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """QNet's forward for all members at once: ``[K, *batch, in]`` -> ``[K, *batch, 1]``, fp32."""
+        h = torch.cat([x, action / self.max_action], dim=-1)
+        batch = h.shape[1:-1]
+        h = h.reshape(self.num_members, -1, h.shape[-1])
+        last = len(self._linear_keys) - 1
+        for i, key in enumerate(self._linear_keys):
+            layer = params.get(key)
+            h = torch.baddbmm(layer.get("bias").unsqueeze(1), h, layer.get("weight").transpose(1, 2))
+            if i < last:
+                h = torch.relu(h)
+        return h.reshape(self.num_members, *batch, 1).float()
 
     def forward(
         self,
@@ -93,6 +112,8 @@ class EnsembleQFunction(nn.Module):
         if not per_member:
             action = action.expand(self.num_members, *action.shape)
         params = self.target_params if target else self.params
+        if self._linear_keys is not None:
+            return self._stacked_forward(params, x, action)
         # vmap is built per call (cheap) rather than cached, so copies of the module stay self-contained
         return torch.vmap(self._member_forward, in_dims=(0, 0, 0))(params, x, action)
 
