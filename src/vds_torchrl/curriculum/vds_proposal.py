@@ -72,7 +72,7 @@ def value_disagreement(
     td = TensorDict({keys.observation: obs, keys.desired_goal: goals}, batch_size=[b, n], device=goals.device)
     action = policy(td).get(keys.action)
     q = ensemble(obs, goals, action).squeeze(-1)  # [K, B, N]
-    return q.std(dim=0, correction=0), q.mean(dim=0)
+    return torch.std_mean(q, dim=0, correction=0)  # one pass for both
 
 
 class VDSGoalTransform(Transform):

@@ -90,7 +90,7 @@ class EnsembleQFunction(nn.Module):
             layer = params.get(key)
             h = torch.baddbmm(layer.get("bias").unsqueeze(1), h, layer.get("weight").transpose(1, 2))
             if i < last:
-                h = torch.relu(h)
+                h = torch.relu_(h)  # in place: the product's backward does not need its output
         return h.reshape(self.num_members, *batch, 1).float()
 
     def forward(
