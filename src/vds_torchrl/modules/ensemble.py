@@ -3,11 +3,11 @@
 Each member has the critic's architecture (:class:`~vds_torchrl.modules.networks.QNet`),
 its own random initialisation, its own running obs/goal normaliser and its own target
 network. The K members' parameters live stacked along a leading member dimension (a
-``TensorDictParams`` built with ``TensorDict.from_modules``) and are run through
-one batched call whatever K is: a stacked ``baddbmm`` per layer (the member net is a plain
+``TensorDictParams`` built with ``TensorDict.from_modules``), so a forward costs one
+batched call whatever K is: a stacked ``baddbmm`` per layer (the member net is a plain
 Linear/ReLU stack), or ``torch.vmap`` over a parameter-free template of one member for any
 other architecture. The stacked form is ours because vmap lowers each Linear to a ``bmm`` plus a
-separate bias ``add``: 1.3-2x slower in bf16 (``benchmarks/vds_overhead.py``'s proposal reference).
+separate bias ``add``: 1.2-1.35x slower in bf16 (a ``vds_light`` training cycle, a proposal).
 
 Inputs are either *shared* by all members (``[*batch, dim]``: goal proposal, where every
 member scores the same candidates) or *per member* (``[K, *batch, dim]``: training, where
