@@ -1,0 +1,9 @@
+- env=fetch_push
+- curriculum=vds_light
+- seed=1
+- experiment=paper_fetch
+- trainer.n_epochs=60
+- viz.every=0
+- trainer.overlap=True
+- resume=auto
+- trainer.progress_bar=False
