@@ -430,7 +430,7 @@ def profile_cycles(trainer, n_cycles: int, top: int = 15) -> list[dict[str, obje
 
 # ---------------------------------------------------------------------------- main
 def main() -> None:
-    parser = benchmark_parser("throughput", __doc__, "fewer, shorter rounds (under a minute)", threads=None)
+    parser = benchmark_parser("throughput", __doc__, "one round of one cycle per mode (about a minute)", threads=None)
     parser.add_argument("--device", default="cpu", help="device of our trainer and the pure-torch update (default cpu)")
     parser.add_argument("--no-sb3", action="store_true", help="skip stable-baselines3 even if installed")
     parser.add_argument("--no-profile", action="store_true", help="skip the cProfile pass")
@@ -438,7 +438,9 @@ def main() -> None:
     os.environ.setdefault("RL_WARNINGS", "0")
     set_threads(args.threads)
 
-    rounds, cycles = (2, 2) if args.quick else (6, 4)
+    # --quick: one round of one cycle per mode, so the whole run stays near a minute with 7 trainers
+    rounds, cycles = (1, 1) if args.quick else (6, 4)
+    warm_cycles = 1 if args.quick else 2  # each mode's and backbone's warm-up epoch
     load_start = load_average()
     if load_start is not None and torch.get_num_threads() > 1 and load_start > 0.5:
         print(
@@ -466,12 +468,16 @@ def main() -> None:
         }
     )
     modes = {
-        name: make_trainer(tempfile.mkdtemp(prefix=f"vds_throughput_{name}_"), 2, args.device, args.threads, 0, name)
+        name: make_trainer(
+            tempfile.mkdtemp(prefix=f"vds_throughput_{name}_"), warm_cycles, args.device, args.threads, 0, name
+        )
         for name in MODES
         if name != "fp32" and name not in skipped
     }
     backbones = {
-        name: make_trainer(tempfile.mkdtemp(prefix=f"vds_throughput_{name}_"), 2, args.device, args.threads, algo=name)
+        name: make_trainer(
+            tempfile.mkdtemp(prefix=f"vds_throughput_{name}_"), warm_cycles, args.device, args.threads, algo=name
+        )
         for name in ALGOS
     }
     for other in (*modes.values(), *backbones.values()):
