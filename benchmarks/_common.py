@@ -86,6 +86,20 @@ def gemm_flops_per_s(dtype: torch.dtype, device: str = "cpu", n: int = 2048, rep
     return 2.0 * n**3 / best
 
 
+def gemm_rates(device: str = "cpu") -> dict[str, float]:
+    """``{"fp32": FLOP/s, "bf16": FLOP/s}`` of :func:`gemm_flops_per_s` on ``device``.
+
+    Emulated bf16 (no AMX/AVX512-BF16) runs a 2048^3 product for minutes: a 512^3 one gives its rate.
+    """
+    from vds_torchrl.modules.precision import bf16_is_fast
+
+    bf16_size = {} if bf16_is_fast(torch.device(device)) else {"n": 512, "reps": 3}
+    return {
+        "fp32": gemm_flops_per_s(torch.float32, device),
+        "bf16": gemm_flops_per_s(torch.bfloat16, device, **bf16_size),
+    }
+
+
 class _MatmulFlops(TorchDispatchMode):
     """Sums torch's own FLOP formulas (``torch.utils.flop_counter``) over the aten ops that run inside it."""
 

@@ -52,7 +52,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from _common import benchmark_parser, gemm_flops_per_s, machine_info, results_path, set_threads, write_result
+from _common import benchmark_parser, gemm_rates, machine_info, results_path, set_threads, write_result
 
 ENV_ID = "FetchPush-v4"
 T = 50
@@ -615,12 +615,7 @@ def main() -> None:
     result: dict[str, object] = {"env_id": ENV_ID, "quick": args.quick, "clock": "wall"}
     # FLOP roofline per precision: the update's matrix FLOPs at the large-GEMM rate measured here
     flops = update_flops(*dims[:3])
-    # emulated bf16 (no AMX/AVX512-BF16) runs a 2048^3 product for minutes: a 512^3 one gives its rate
-    bf16_size = {"n": 512, "reps": 3} if skipped else {}
-    gemm = {
-        "fp32": gemm_flops_per_s(torch.float32, args.device),
-        "bf16": gemm_flops_per_s(torch.bfloat16, args.device, **bf16_size),
-    }
+    gemm = gemm_rates(args.device)
     t_env_med = med["t_env_ms"] / 1e3
     result["update_gflop"] = flops / 1e9
     result["gemm_gflops_per_s"] = {k: v / 1e9 for k, v in gemm.items()}

@@ -58,7 +58,7 @@ from torchrl.envs import TransformedEnv
 from _common import (
     benchmark_parser,
     count_matmul_flops,
-    gemm_flops_per_s,
+    gemm_rates,
     machine_info,
     results_path,
     set_threads,
@@ -437,14 +437,7 @@ def main() -> None:
         f"(estimated epochs {', '.join(f'{k} {v:.1f} s' for k, v in epochs['epoch_s_estimate'].items())})",
         flush=True,
     )
-    from vds_torchrl.modules.precision import bf16_is_fast
-
-    # emulated bf16 (no AMX/AVX512-BF16) runs a 2048^3 product for minutes: a 512^3 one gives its rate
-    bf16_size = {} if bf16_is_fast(torch.device(args.device)) else {"n": 512, "reps": 3}
-    gemm = {
-        "fp32": gemm_flops_per_s(torch.float32, args.device) / 1e9,
-        "bf16": gemm_flops_per_s(torch.bfloat16, args.device, **bf16_size) / 1e9,
-    }
+    gemm = {p: rate / 1e9 for p, rate in gemm_rates(args.device).items()}
     roofline = {
         p: {"gemm_gflops_per_s": rate, **flop_roofline_ratios(epochs, proposal["proposal_gflop"], rate)}
         for p, rate in gemm.items()
