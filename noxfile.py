@@ -52,6 +52,7 @@ def bench(session: nox.Session) -> None:
         "env_step",
         "checkpoint",
         "presets",
+        "ddpg_loss",
     ):
         path = f"benchmarks/{script}.py"
         if os.path.exists(path):

@@ -118,3 +118,78 @@ def test_polyak_update(compose, tiny, tmp_path, via):
         trainer.run_cycle()  # collect, store, n_batches updates, curriculum, one target update
         assert trainer.progress.cycle == 1
     assert_polyak(loss, targets_before, polyak)
+
+
+def grads_of(loss: HERDDPGLoss, out) -> dict[str, torch.Tensor]:
+    loss.zero_grad(set_to_none=True)
+    (out["loss_value"] + out["loss_actor"]).backward()
+    return {name: p.grad.clone() for name, p in loss.named_parameters() if p.grad is not None}
+
+
+@pytest.mark.parametrize("clip_return", [True, False])
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_forward_equals_torchrl_path_bit_for_bit(clip_return, precision):
+    """The direct-call forward gives torchrl's DDPGLoss.forward losses, metadata and gradients exactly,
+    with terminal transitions (no bootstrap) among the samples and targets moved off the online nets."""
+    loss = make_loss(clip_return=clip_return)
+    gen = torch.Generator().manual_seed(1)
+    for p in loss.target_actor_network_params.values(True, True):
+        p.data += 0.1 * torch.randn(p.shape, generator=gen)
+    for p in loss.target_value_network_params.values(True, True):
+        p.data += 0.1 * torch.randn(p.shape, generator=gen)
+    data = batch(reward=-3.0)
+    data["next", "terminated"][::3] = True
+    data["next", "done"][::3] = True
+    data["next", "reward"] = -torch.rand(64, 1, generator=gen) * 60.0  # some targets beyond the clip range
+    autocast = torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16")
+    with autocast:
+        fast = loss(data.clone())
+    fast_grads = grads_of(loss, fast)
+    with autocast:
+        ref = DDPGLoss.forward(loss, data.clone())  # torchrl's path (our loss_actor and clipped estimator)
+    ref_grads = grads_of(loss, ref)
+    for key in ("loss_value", "loss_actor", "pred_value", "target_value", "td_error"):
+        assert torch.equal(fast[key], ref[key]), key
+    assert fast_grads.keys() == ref_grads.keys() and len(fast_grads) == len(list(loss.parameters()))
+    for name in fast_grads:
+        assert torch.equal(fast_grads[name], ref_grads[name]), name
+    terminal = data["next", "terminated"].squeeze(-1)
+    torch.testing.assert_close(
+        fast["target_value"][terminal],
+        data["next", "reward"]
+        .squeeze(-1)[terminal]
+        .clamp(*((-1.0 / (1.0 - GAMMA), 0.0) if clip_return else (-float("inf"), float("inf")))),
+    )
+
+
+def test_forward_follows_moved_parameters():
+    """After an optimiser step, a target update and ``load_state_dict`` the forward still reads the
+    loss's live parameter sets (its cached views share their storage)."""
+    loss = make_loss()
+    data = batch(reward=-3.0)
+    loss(data.clone())  # builds the cached views
+    opt = torch.optim.Adam(loss.parameters(), lr=0.05)
+    out = loss(data.clone())
+    (out["loss_value"] + out["loss_actor"]).backward()
+    opt.step()
+    for p in loss.target_value_network_params.values(True, True):
+        p.data.mul_(0.5)
+    state = make_loss(action_l2=1.0).state_dict()
+    for _ in range(2):
+        fast, ref = loss(data.clone()), DDPGLoss.forward(loss, data.clone())
+        for key in ("loss_value", "loss_actor", "target_value"):
+            assert torch.equal(fast[key], ref[key]), key
+        loss.load_state_dict(state)
+
+
+def test_forward_after_the_loss_is_cast():
+    """``loss.double()`` (any ``_apply``: ``.to(device)``, casts) replaces the parameter tensors; the
+    forward's network views are rebuilt on the new ones and still match torchrl's path."""
+    loss = make_loss()
+    loss(batch())  # views of the fp32 tensors
+    loss.double()
+    data = batch().apply(lambda t: t.double() if t.is_floating_point() else t)
+    fast, ref = loss(data.clone()), DDPGLoss.forward(loss, data.clone())
+    assert fast["loss_value"].dtype == torch.float64
+    for key in ("loss_value", "loss_actor", "target_value"):  # close, not equal: torchrl's gamma stays fp32
+        torch.testing.assert_close(fast[key], ref[key], msg=key)
