@@ -65,7 +65,7 @@ TARGET_VS_SB3 = 2.0  # fp32 eager (the architecture issue's)
 # issue 13's, for the fastest mode: ours / SB3 and ours / the FLOP roofline of the mode's precision
 TARGET_MODE_VS_SB3, TARGET_MODE_VS_FLOP_ROOFLINE = 3.0, 0.8
 # modes measured: trainer.precision, "+compile" adds trainer.compile=true, "+overlap" trainer.overlap=true
-MODES = ("fp32", "bf16", "fp32+compile", "bf16+compile", "fp32+overlap")
+MODES = ("fp32", "bf16", "fp32+compile", "bf16+compile", "fp32+overlap", "bf16+overlap")
 # other backbones, each with its own preset's settings (SAC: the paper's batch 1000), fp32, same schedule
 ALGOS = ("td3_her", "sac_her")
 TARGET_VS_ROOFLINE = 0.8
@@ -161,7 +161,7 @@ def instrument(trainer) -> Timers:
     timers = Timers()
     timers.wrap(trainer, "collect", "collect")
     timers.wrap(trainer, "store", "store")
-    timers.wrap(trainer.replay, "sample", "sample")
+    timers.wrap(trainer.replay, "_sample", "sample")  # what sample() and the loop's sample_batches() call
     timers.wrap(trainer.agent, "update", "update")
     timers.wrap(trainer, "evaluate", "evaluate")
     timers.wrap(trainer.agent.target_updater, "step", "target_and_curriculum")

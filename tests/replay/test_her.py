@@ -269,3 +269,26 @@ def test_frame_gather_equals_the_plain_storage_get(family, tmp_path, memmap):
     for key, m in ours.frames_read.items():
         assert torch.equal(fast[key], reference[key][:, :m]), key
     assert torch.equal(ours.get(torch.arange(n))["observation"], plain.get(torch.arange(n))["observation"])
+
+
+@pytest.mark.filterwarnings("ignore:Got conflicting batch_sizes")  # the reference's sample(n * batch_size)
+@pytest.mark.parametrize("max_draw", [1 << 16, 3 * 64])  # one draw for all, and draws of 3 batches
+def test_sample_batches_are_one_draw_split(family, max_draw):
+    """The loop's ``sample_batches(n)``: ``n`` batches of ``batch_size``, together one ``sample(n * batch_size)``
+    drawn with the same seed (draws of ``max_draw`` transitions, chained), each a HER batch as ``sample`` makes."""
+    rb = EpisodeReplayBuffer(100 * T, T, family, relabel_probability=0.8, batch_size=64)
+    rb.extend(coded_episodes(30, 0))
+    rb.max_draw = max_draw
+    torch.manual_seed(3)
+    batches = list(rb.sample_batches(10))
+    assert len(batches) == 10 and all(b.batch_size == torch.Size([64]) for b in batches)
+    together = torch.cat(batches)
+    torch.manual_seed(3)
+    per_draw = max_draw // 64
+    reference = torch.cat([rb.sample(min(per_draw, 10 - s) * 64) for s in range(0, 10, per_draw)])
+    assert (together == reference).all()
+    relabelled = together[RELABELLED_KEY]
+    g, t = together["desired_goal"][relabelled], together["observation"][relabelled][:, 1]
+    assert (g[:, 1] > t).all() and torch.equal(g[:, 0], together["achieved_goal"][relabelled][:, 0])
+    assert abs(relabelled.float().mean().item() - 0.8) < 0.06
+    assert not torch.equal(batches[0]["observation"], batches[1]["observation"])  # distinct draws

@@ -6,8 +6,11 @@ aggregation (per-update losses are now averaged as a stacked TensorDict). Time m
 proposal latency are machine-dependent and not compared.
 
 The three Fetch cases were re-recorded on 2026-12-15, when the copies of a gymnasium-robotics env
-moved from seeds ``seed + i`` to torchrl's seed chain (run seeds no longer share env streams);
-the maze cases are still the original recordings.
+moved from seeds ``seed + i`` to torchrl's seed chain (run seeds no longer share env streams).
+All six were re-recorded on 2026-12-25, when the loop began to draw a cycle's ``n_batches`` replay
+batches in one call (``EpisodeReplayBuffer.sample_batches``): the same distribution, the random
+numbers in another order. Until then the recordings matched the earlier ones to 1e-5, including
+after the ensemble's stacked forward and the direct-call DDPG loss forward of that day.
 """
 
 from __future__ import annotations

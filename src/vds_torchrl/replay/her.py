@@ -18,6 +18,8 @@ the transitions (mrl's ``futureactual``).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import torch
 from tensordict import MemoryMappedTensor, TensorDict, TensorDictBase, is_tensor_collection
 from torchrl.data import LazyMemmapStorage, LazyTensorStorage, ReplayBuffer
@@ -287,6 +289,23 @@ class EpisodeReplayBuffer(ReplayBuffer):
     @property
     def n_transitions(self) -> int:
         return len(self) * self.episode_length
+
+    #: most transitions :meth:`sample_batches` draws in one call (bounds its memory with mrl's 200 x 4000)
+    max_draw = 1 << 16
+
+    def sample_batches(self, n: int) -> Iterator[TensorDictBase]:
+        """``n`` batches of ``batch_size``, drawn together: one index draw, gather and relabelling per
+        :attr:`max_draw` transitions, each batch a view into them.
+
+        The same distribution as ``n`` calls of :meth:`sample` with nothing stored in between (the
+        loop's updates of a cycle), at a fraction of their cost (``benchmarks/her_sampling.py``). The
+        random numbers are drawn in another order, so the batches differ from those ``n`` calls'.
+        """
+        size = self._batch_size
+        per_draw = max(1, self.max_draw // size)
+        for start in range(0, n, per_draw):
+            # _sample: sample()'s draw, gather and transform without its warning that the size is not batch_size
+            yield from self._sample(min(per_draw, n - start) * size)[0].split(size)
 
     def sample_from(
         self, episode_ids: torch.Tensor, batch_size: int, relabel_probability: float | None = None

@@ -118,7 +118,8 @@ class Trainer:
         if self.env_steps < self.cfg.algo.warmup_steps:
             return {}
         n = self.cfg.algo.n_batches if n is None else n
-        losses = [self.agent.update(self.replay.sample()) for _ in range(n)]
+        # the cycle's n batches in one draw: nothing is stored while they are used
+        losses = [self.agent.update(batch) for batch in self.replay.sample_batches(n)]
         return {k: v.item() for k, v in torch.stack(losses).mean().items()}
 
     def run_cycle(self, progress: EpochProgress | None = None) -> None:
