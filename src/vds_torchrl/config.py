@@ -68,6 +68,13 @@ class NormalizerSource(Choice):
     visited = "visited"  # every visited (observation, desired goal) of the new episodes (mrl)
 
 
+class BatchDraw(Choice):
+    """How the loop draws a cycle's ``algo.n_batches`` replay batches (``algo.batch_draw``)."""
+
+    per_cycle = "per_cycle"  # all at once (one draw, gather and relabelling; faster, same distribution)
+    per_update = "per_update"  # one draw per update: the random-number order of versions before 2026-12-25
+
+
 class Disagreement(Choice):
     """f: ensemble std -> sampling weight of a candidate goal (keys of curriculum.vds.DISAGREEMENT_FUNCTIONS)."""
 
@@ -127,6 +134,7 @@ class AlgoConfig:
     replay_memory_budget_gb: float = 8.0  # above this the buffer is memory-mapped in the run folder
     batch_size: int = 256  # minibatch size of a DDPG update
     n_batches: int = 40  # DDPG updates per cycle
+    batch_draw: BatchDraw = BatchDraw.per_cycle  # per_cycle | per_update (reproduces runs of older versions exactly)
     layer_norm: bool = False  # LayerNorm after each hidden linear, before its activation (actor, critic; ddpg only)
     activation: Activation = Activation.relu  # hidden nonlinearity: relu (Baselines) | gelu (mrl); ddpg only
     init: NetInit = NetInit.xavier  # xavier (Baselines) | orthogonal (mrl: output layer x 0.1); ddpg only

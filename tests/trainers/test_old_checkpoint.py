@@ -2,6 +2,8 @@
 
 ``data/pre_registry_checkpoint/``: a VDS maze run of that version stopped after epoch 2 of 3
 (``checkpoint.pt``, 175 kB), and epoch 3 of the same run left uninterrupted by that version.
+Resumed with ``algo.batch_draw=per_update`` (the replay draw of every version before 2026-12-25), it
+continues exactly as that version would; with today's default draw it continues on other batches.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ OVERRIDES = (DATA / "overrides.txt").read_text().split()
 
 def test_resuming_it_continues_exactly_as_that_version_would(compose, tmp_path):
     shutil.copy(DATA / "checkpoint.pt", tmp_path / "checkpoint.pt")
-    trainer = Trainer(compose([*OVERRIDES, "trainer.n_epochs=3"]), tmp_path, callbacks=[])
+    trainer = Trainer(compose([*OVERRIDES, "trainer.n_epochs=3", "algo.batch_draw=per_update"]), tmp_path, callbacks=[])
     trainer.resume_from(tmp_path / "checkpoint.pt")
     assert (trainer.epoch, trainer.env_steps) == (2, 400)
     (epoch3,) = trainer.train()

@@ -23,7 +23,7 @@ import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
-from vds_torchrl.config import NormalizerSource
+from vds_torchrl.config import BatchDraw, NormalizerSource
 from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.replay.her import rollout_to_episodes
 from vds_torchrl.trainers.builders import build_components, make_exploring_policy
@@ -118,8 +118,11 @@ class Trainer:
         if self.env_steps < self.cfg.algo.warmup_steps:
             return {}
         n = self.cfg.algo.n_batches if n is None else n
-        # the cycle's n batches in one draw: nothing is stored while they are used
-        losses = [self.agent.update(batch) for batch in self.replay.sample_batches(n)]
+        if self.cfg.algo.batch_draw == BatchDraw.per_cycle:  # one draw: nothing is stored while they are used
+            batches = self.replay.sample_batches(n)
+        else:
+            batches = (self.replay.sample() for _ in range(n))
+        losses = [self.agent.update(batch) for batch in batches]
         return {k: v.item() for k, v in torch.stack(losses).mean().items()}
 
     def run_cycle(self, progress: EpochProgress | None = None) -> None:
