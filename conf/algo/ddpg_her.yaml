@@ -16,7 +16,7 @@ buffer_size: 1000000  # replay capacity in transitions
 replay_memory_budget_gb: 8.0  # above this the buffer is memory-mapped in the run folder
 batch_size: 256  # minibatch of one DDPG update (<= buffer_size)
 n_batches: 40  # updates per cycle
-batch_draw: per_cycle  # per_cycle: the cycle's batches in one replay draw | per_update: one each (runs of versions before 2026-12-25, bit for bit)
+batch_draw: per_cycle  # per_cycle: the cycle's batches in one replay draw | per_update: one each (the draw order of versions before 2026-12-25)
 her:  # hindsight experience replay ("future" strategy)
   enabled: true  # false: plain DDPG (algo=ddpg)
   replay_k: 4  # relabel probability 1 - 1/(1 + replay_k) = 0.8; >= 0
