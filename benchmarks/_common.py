@@ -86,16 +86,16 @@ def gemm_flops_per_s(dtype: torch.dtype, device: str = "cpu", n: int = 2048, rep
     return 2.0 * n**3 / best
 
 
-def gemm_rates(device: str = "cpu") -> dict[str, float]:
-    """``{"fp32": FLOP/s, "bf16": FLOP/s}`` of :func:`gemm_flops_per_s` on ``device``.
+def gemm_rates(device: str = "cpu", reps: int = 10) -> dict[str, float]:
+    """``{"fp32": FLOP/s, "bf16": FLOP/s}`` of :func:`gemm_flops_per_s` on ``device``, best of ``reps``.
 
     Emulated bf16 (no AMX/AVX512-BF16) runs a 2048^3 product for minutes: a 512^3 one gives its rate.
     """
     from vds_torchrl.modules.precision import bf16_is_fast
 
-    bf16_size = {} if bf16_is_fast(torch.device(device)) else {"n": 512, "reps": 3}
+    bf16_size = {"reps": reps} if bf16_is_fast(torch.device(device)) else {"n": 512, "reps": min(reps, 3)}
     return {
-        "fp32": gemm_flops_per_s(torch.float32, device),
+        "fp32": gemm_flops_per_s(torch.float32, device, reps=reps),
         "bf16": gemm_flops_per_s(torch.bfloat16, device, **bf16_size),
     }
 

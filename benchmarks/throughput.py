@@ -483,7 +483,8 @@ def main() -> None:
     for other in (*modes.values(), *backbones.values()):
         other.train(epochs=1)
     timers = instrument(trainer)
-    trainer_round(trainer, timers, 1)  # warm the wrappers
+    if not args.quick:  # --quick: its one round is rough anyway
+        trainer_round(trainer, timers, 1)  # warm the wrappers
 
     env = raw_env()
     env_state, rng = {"t": 0}, np.random.default_rng(0)
@@ -615,7 +616,7 @@ def main() -> None:
     result: dict[str, object] = {"env_id": ENV_ID, "quick": args.quick, "clock": "wall"}
     # FLOP roofline per precision: the update's matrix FLOPs at the large-GEMM rate measured here
     flops = update_flops(*dims[:3])
-    gemm = gemm_rates(args.device)
+    gemm = gemm_rates(args.device, reps=3 if args.quick else 10)
     t_env_med = med["t_env_ms"] / 1e3
     result["update_gflop"] = flops / 1e9
     result["gemm_gflops_per_s"] = {k: v / 1e9 for k, v in gemm.items()}
