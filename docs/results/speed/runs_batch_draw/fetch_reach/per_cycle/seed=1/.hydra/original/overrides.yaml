@@ -1,0 +1,6 @@
+- seed=1
+- algo.batch_draw=per_cycle
+- trainer.num_threads=1
+- trainer.progress_bar=false
+- logger=csv
+- viz.every=0

@@ -1,0 +1,6 @@
+- seed=3
+- algo.batch_draw=per_update
+- trainer.num_threads=1
+- trainer.progress_bar=false
+- logger=csv
+- viz.every=0
