@@ -46,14 +46,10 @@ def measure(precision: str, rounds: int, run_dir: str, threads: int | None) -> d
         trainer.train(epochs=1)  # fills the replay past a batch, first updates
         agent, loss = trainer.agent, trainer.agent.loss
         batches = [trainer.replay.sample() for _ in range(N_BATCHES)]
-        ours, torchrl_forward = type(loss).forward, types.MethodType(DDPGLoss.forward, loss)
-
-        def with_forward(forward):
-            def run(fn, batch):
-                loss.forward = forward  # nn.Module.__call__ dispatches to the instance attribute
-                return fn(batch)
-
-            return run
+        forwards = {
+            "": types.MethodType(type(loss).forward, loss),
+            "_torchrl": types.MethodType(DDPGLoss.forward, loss),
+        }
 
         def forward_only(batch):
             with torch.no_grad(), agent.autocast():
@@ -61,16 +57,13 @@ def measure(precision: str, rounds: int, run_dir: str, threads: int | None) -> d
 
         timings: dict[str, list[float]] = {k: [] for k in ("update", "update_torchrl", "forward", "forward_torchrl")}
         for _ in range(rounds):
-            for name, forward in (("", types.MethodType(ours, loss)), ("_torchrl", torchrl_forward)):
-                timings["update" + name].append(
-                    time_round(lambda b, f=forward: with_forward(f)(agent.update, b), batches)
-                )
+            for name, forward in forwards.items():
+                loss.forward = forward  # nn.Module.__call__ dispatches to the instance attribute
+                timings["update" + name].append(time_round(agent.update, batches))
                 normalised = [b.clone() for b in batches]
                 for b in normalised:
                     agent.normalize_batch(b)
-                timings["forward" + name].append(
-                    time_round(lambda b, f=forward: with_forward(f)(forward_only, b), normalised)
-                )
+                timings["forward" + name].append(time_round(forward_only, normalised))
         del loss.forward  # back to the class's forward
     finally:
         trainer.close()
