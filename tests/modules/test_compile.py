@@ -52,9 +52,12 @@ def test_a_failed_compile_trains_exactly_like_eager(compose, tiny, tmp_path, mon
     assert fallback == eager
 
 
-def test_compiled_updates_match_eager(compose, tiny, tmp_path):
-    """The compiled agent and ensemble updates compute what eager ones do (fp32, same seed)."""
+def test_compiled_updates_match_eager(compose, tiny, tmp_path, monkeypatch):
+    """The compiled agent and ensemble updates compute what eager ones do (fp32, same seed), each
+    compiled once: a recompile (the DDPG loss once traced its network views' deepcopies, recompiling
+    to dynamo's limit) raises here, which the fallback would turn into an eager run."""
     eager_trainer, eager = _epoch(compose, tiny, tmp_path / "eager")
+    monkeypatch.setattr(torch._dynamo.config, "error_on_recompile", True)
     trainer, compiled = _epoch(compose, tiny, tmp_path / "compiled", "trainer.compile=true")
     assert trainer.agent._losses.is_compiled and trainer.curriculum._losses.is_compiled  # no silent fallback
     assert compiled.keys() == eager.keys()

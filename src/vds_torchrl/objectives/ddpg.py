@@ -49,27 +49,30 @@ class HERDDPGLoss(HERTargetMixin, DDPGLoss):
         self._network_views = None  # moved or cast tensors: rebuild the views of the parameter sets
         return super()._apply(fn, *args, **kwargs)
 
-    def _views(self) -> dict[str, nn.Module]:
+    def network_views(self) -> dict[str, nn.Module]:
         """The networks of :meth:`forward`, each a copy of the inner module computing with one of the
         loss's parameter sets, shared and not copied (so they follow optimiser, target and load steps)."""
         views = getattr(self, "_network_views", None)
-        if views is None:
-            sets = {
-                "actor": (self.actor_network, self.actor_network_params),
-                "critic": (self.value_network, self.value_network_params),
-                "critic_detached": (self.value_network, self.value_network_params.detach()),
-                "target_actor": (self.actor_network, self.target_actor_network_params),
-                "target_critic": (self.value_network, self.target_value_network_params),
-            }
-            views = self._network_views = {name: _bound(net, params) for name, (net, params) in sets.items()}
-        return views
+        return views if views is not None else self._build_views()
+
+    @torch.compiler.disable  # dynamo would trace the deepcopies, recompiling their frames up to its limit
+    def _build_views(self) -> dict[str, nn.Module]:
+        sets = {
+            "actor": (self.actor_network, self.actor_network_params),
+            "critic": (self.value_network, self.value_network_params),
+            "critic_detached": (self.value_network, self.value_network_params.detach()),
+            "target_actor": (self.actor_network, self.target_actor_network_params),
+            "target_critic": (self.value_network, self.target_value_network_params),
+        }
+        self._network_views = {name: _bound(net, params) for name, (net, params) in sets.items()}
+        return self._network_views
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """``loss_value``, ``loss_actor`` and their metadata, as ``DDPGLoss.forward`` computes them."""
         actor, critic = self.actor_network, self.value_network
         if len(actor.in_keys) != 1 or critic.in_keys != [actor.in_keys[0], self.keys.action]:
             return super().forward(tensordict)  # networks of another shape: torchrl's own path
-        nets = self._views()
+        nets = self.network_views()
         (x_key,), (_, a_key) = actor.in_keys, critic.in_keys
         x, nxt = tensordict.get(x_key).detach(), tensordict.get("next")
         with torch.no_grad():  # TD target: Q'(s', pi'(s')), clipped
