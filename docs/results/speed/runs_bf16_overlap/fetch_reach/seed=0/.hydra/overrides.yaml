@@ -1,0 +1,7 @@
+- seed=0
+- trainer.precision=bf16
+- trainer.overlap=true
+- trainer.num_threads=1
+- trainer.progress_bar=false
+- logger=csv
+- viz.every=0

@@ -1,0 +1,10 @@
+- env=maze_a
+- curriculum=uniform
+- seed=1
+- trainer.n_epochs=30
+- logger=csv
+- trainer.precision=bf16
+- trainer.overlap=true
+- trainer.num_threads=1
+- trainer.progress_bar=false
+- resume=auto
