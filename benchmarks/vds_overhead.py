@@ -199,6 +199,7 @@ def bench_proposal(n_calls: int, device: str = "cpu", precision: str = "fp32") -
                 torch.cuda.synchronize()
             times[name].append((time.perf_counter() - t0) * 1e3)
     tenv.close()
+    std_mean_us = bench_member_std_mean(torch.randn(MEMBERS, NUM_ENVS, N_CANDIDATES, device=device), n_calls)
     flops = count_matmul_flops(fns["proposal"])
     med = {k: statistics.median(v) for k, v in times.items()}
     mins = {k: min(v) for k, v in times.items()}
@@ -209,7 +210,26 @@ def bench_proposal(n_calls: int, device: str = "cpu", precision: str = "fp32") -
         "proposal_vs_roofline": med["proposal"] / roof,
         "proposal_gflop": flops / 1e9,
         "proposal_detail_ms": {"median": med, "min": mins, "calls": n_calls},
+        "member_std_mean_us": std_mean_us,
     }
+
+
+def bench_member_std_mean(q: torch.Tensor, n_calls: int) -> dict[str, float]:
+    """Median microseconds of the proposal's std and mean over members: ours (two passes) and torch.std_mean."""
+    from vds_torchrl.curriculum.vds_proposal import member_std_mean
+
+    fns = {"ours": lambda: member_std_mean(q), "torch_std_mean": lambda: torch.std_mean(q, dim=0, correction=0)}
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(3 * n_calls):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            if q.device.type != "cpu":
+                torch.cuda.synchronize()
+            times[name].append((time.perf_counter() - t0) * 1e6)
+    out = {k: statistics.median(v) for k, v in times.items()}
+    out["ratio"] = out["ours"] / out["torch_std_mean"]
+    return out
 
 
 # ---------------------------------------------------------------------------- epoch time
@@ -416,7 +436,9 @@ def main() -> None:
     print(
         f"proposal {proposal['proposal_ms']:.1f} ms per reset (2 envs x {N_CANDIDATES} candidates, K={MEMBERS}); "
         f"roofline {proposal['proposal_roofline_ms']:.1f} ms; ratio {proposal['proposal_vs_roofline']:.2f} "
-        f"(target <= {TARGET_PROPOSAL_VS_ROOFLINE})",
+        f"(target <= {TARGET_PROPOSAL_VS_ROOFLINE}); its std and mean over members "
+        f"{proposal['member_std_mean_us']['ours']:.0f} us against torch.std_mean's "
+        f"{proposal['member_std_mean_us']['torch_std_mean']:.0f}",
         flush=True,
     )
     rounds, n_cycles, scale = (2, 1, 10) if args.quick else (3, 5, 1)
@@ -488,6 +510,7 @@ def main() -> None:
         "proposal_roofline_ms": proposal["proposal_roofline_ms"],
         "proposal_vs_roofline": proposal["proposal_vs_roofline"],
         "target_proposal_vs_roofline": TARGET_PROPOSAL_VS_ROOFLINE,
+        "member_std_mean_us": proposal["member_std_mean_us"],  # ours against torch.std_mean, same run
         "epoch_time_ratio_paper": epochs["epoch_time_ratio_paper"],
         "epoch_time_ratio_light": epochs["epoch_time_ratio_light"],
         "target_epoch_time_ratio_paper": TARGET_RATIO_PAPER,

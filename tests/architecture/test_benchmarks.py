@@ -64,3 +64,11 @@ def test_flop_roofline_bound_of_the_vds_epoch_ratio():
     assert needed == pytest.approx(3600.0)
     at_needed = vds_overhead.flop_roofline_ratios(epochs, proposal_gflop=0.0, gflops_per_s=needed)
     assert at_needed["epoch_time_ratio_paper_serial"] == pytest.approx(2.0)
+
+
+def test_member_std_mean_benchmark_times_ours_beside_torch():
+    import torch
+
+    timed = _benchmark_module("vds_overhead").bench_member_std_mean(torch.randn(3, 2, 50), n_calls=2)
+    assert set(timed) == {"ours", "torch_std_mean", "ratio"} and timed["ours"] > 0 and timed["torch_std_mean"] > 0
+    assert timed["ratio"] == timed["ours"] / timed["torch_std_mean"]

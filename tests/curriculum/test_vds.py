@@ -18,6 +18,7 @@ from vds_torchrl.curriculum.vds import (
     goal_probabilities,
     value_disagreement,
 )
+from vds_torchrl.curriculum.vds_proposal import member_std_mean
 from vds_torchrl.envs.factory import make_env
 from vds_torchrl.keys import DEFAULT_KEYS as K
 
@@ -110,6 +111,17 @@ def test_disagreement_is_population_std(tiny_policy, tiny_ensemble) -> None:
     torch.testing.assert_close(std, ((q - q.mean(0)) ** 2).mean(0).sqrt())  # ddof 0
     torch.testing.assert_close(mean, q.mean(0))
     assert not torch.allclose(std, q.std(0, correction=1))
+
+
+@pytest.mark.parametrize("shape", [(2, 7), (3, 2, 1000), (5, 4, 1, 9)])
+def test_member_std_mean_is_torchs_population_std_mean(shape) -> None:
+    """The two-pass form the proposal uses equals ``torch.std_mean(correction=0)`` over the members."""
+    q = torch.randn(*shape, generator=torch.Generator().manual_seed(0)) * 10 - 20  # Q values of HER's range
+    std, mean = member_std_mean(q)
+    ref_std, ref_mean = torch.std_mean(q, dim=0, correction=0)
+    torch.testing.assert_close(std, ref_std, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(mean, ref_mean, rtol=1e-6, atol=1e-5)
+    assert member_std_mean(q[:1].expand_as(q))[0].abs().max() < 1e-5  # members that agree do not disagree
 
 
 @pytest.mark.parametrize("f", ["identity", "exp", "square"])

@@ -26,7 +26,7 @@ from vds_torchrl.keys import DEFAULT_KEYS, GoalKeys
 from vds_torchrl.modules.ensemble import EnsembleQFunction
 from vds_torchrl.modules.precision import FP32, Autocast
 
-__all__ = ["DISAGREEMENT_FUNCTIONS", "VDSGoalTransform", "goal_probabilities", "value_disagreement"]
+__all__ = ["DISAGREEMENT_FUNCTIONS", "VDSGoalTransform", "goal_probabilities", "member_std_mean", "value_disagreement"]
 
 RESET_KEY = "_reset"  # torchrl's partial-reset mask
 UNIFORM_FALLBACK_BELOW = 1e-12
@@ -71,8 +71,17 @@ def value_disagreement(
     obs = observation.unsqueeze(1).expand(b, n, observation.shape[-1])
     td = TensorDict({keys.observation: obs, keys.desired_goal: goals}, batch_size=[b, n], device=goals.device)
     action = policy(td).get(keys.action)
-    q = ensemble(obs, goals, action).squeeze(-1)  # [K, B, N]
-    return torch.std_mean(q, dim=0, correction=0)  # one pass for both
+    return member_std_mean(ensemble(obs, goals, action).squeeze(-1))  # [K, B, N] -> 2 x [B, N]
+
+
+def member_std_mean(q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Population std (ddof 0) and mean over the member dim 0, in two passes.
+
+    Written out because ``torch.std_mean`` over a short leading dim takes a slow per-output path on CPU:
+    0.6 ms for ``[3, 2, 1000]`` against 0.02 ms this way (``benchmarks/vds_overhead.py``, ``member_std_mean_us``).
+    """
+    mean = q.mean(0)
+    return (q - mean).square_().mean(0).sqrt_(), mean
 
 
 class VDSGoalTransform(Transform):
