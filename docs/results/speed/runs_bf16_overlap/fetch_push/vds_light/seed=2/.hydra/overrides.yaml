@@ -1,0 +1,11 @@
+- env=fetch_push
+- curriculum=vds_light
+- seed=2
+- experiment=paper_fetch
+- trainer.n_epochs=60
+- viz.every=0
+- trainer.precision=bf16
+- trainer.overlap=true
+- resume=auto
+- trainer.progress_bar=false
+- trainer.num_threads=1
