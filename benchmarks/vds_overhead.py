@@ -190,14 +190,7 @@ def bench_proposal(n_calls: int, device: str = "cpu", precision: str = "fp32") -
     for fn in fns.values():  # warm-up (allocator, MKL/oneDNN kernels)
         for _ in range(3):
             fn()
-    times: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(n_calls):
-        for name, fn in fns.items():
-            t0 = time.perf_counter()
-            fn()
-            if device != "cpu":  # CUDA kernels run asynchronously: time them to completion
-                torch.cuda.synchronize()
-            times[name].append((time.perf_counter() - t0) * 1e3)
+    times = interleaved_ms(fns, n_calls, device)
     tenv.close()
     std_mean_us = bench_member_std_mean(torch.randn(MEMBERS, NUM_ENVS, N_CANDIDATES, device=device), n_calls)
     flops = count_matmul_flops(fns["proposal"])
@@ -219,17 +212,22 @@ def bench_member_std_mean(q: torch.Tensor, n_calls: int) -> dict[str, float]:
     from vds_torchrl.curriculum.vds_proposal import member_std_mean
 
     fns = {"ours": lambda: member_std_mean(q), "torch_std_mean": lambda: torch.std_mean(q, dim=0, correction=0)}
+    out = {k: statistics.median(v) * 1e3 for k, v in interleaved_ms(fns, 3 * n_calls, q.device.type).items()}
+    out["ratio"] = out["ours"] / out["torch_std_mean"]
+    return out
+
+
+def interleaved_ms(fns: dict, n_calls: int, device: str) -> dict[str, list[float]]:
+    """Milliseconds of each of ``fns`` per call, the functions taking turns ``n_calls`` times."""
     times: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(3 * n_calls):
+    for _ in range(n_calls):
         for name, fn in fns.items():
             t0 = time.perf_counter()
             fn()
-            if q.device.type != "cpu":
+            if device != "cpu":  # CUDA kernels run asynchronously: time them to completion
                 torch.cuda.synchronize()
-            times[name].append((time.perf_counter() - t0) * 1e6)
-    out = {k: statistics.median(v) for k, v in times.items()}
-    out["ratio"] = out["ours"] / out["torch_std_mean"]
-    return out
+            times[name].append((time.perf_counter() - t0) * 1e3)
+    return times
 
 
 # ---------------------------------------------------------------------------- epoch time

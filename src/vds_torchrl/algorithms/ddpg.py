@@ -44,7 +44,6 @@ class DDPGAgent(GoalAgent):
         self.explore_policy = TensorDictSequential(self.policy, exploration)
         self.target_update_every = int(target_update_every)
         self.updates = 0  # update() calls so far (checkpointed: the target schedule survives a resume)
-        loss.network_views()  # built eagerly: a compiled forward then traces none of their deepcopies
         self._losses = CompiledOrEager(self._loss_forward, compile, torch.device(device), "DDPG update")
 
     @classmethod

@@ -78,7 +78,7 @@ def member_std_mean(q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Population std (ddof 0) and mean over the member dim 0, in two passes.
 
     Written out because ``torch.std_mean`` over a short leading dim takes a slow per-output path on CPU:
-    0.6 ms for ``[3, 2, 1000]`` against 0.02 ms this way (``benchmarks/vds_overhead.py``, ``member_std_mean_us``).
+    0.3-0.6 ms for ``[3, 2, 1000]`` against 0.02-0.04 ms this way (``benchmarks/vds_overhead.py``, ``member_std_mean_us``).
     """
     mean = q.mean(0)
     return (q - mean).square_().mean(0).sqrt_(), mean

@@ -44,19 +44,19 @@ class HERDDPGLoss(HERTargetMixin, DDPGLoss):
         super().__init__(actor_network, value_network, delay_actor=True, delay_value=True, loss_function="l2")
         self.max_action = max_action
         self._set_her_target(keys, gamma, clip_return, action_l2, with_action_key=False)
+        # built here, not on the first forward: a compiled forward would trace their deepcopies, which
+        # dynamo recompiles up to its limit
+        self._build_views()
 
     def _apply(self, fn, *args, **kwargs):
-        self._network_views = None  # moved or cast tensors: rebuild the views of the parameter sets
-        return super()._apply(fn, *args, **kwargs)
+        out = super()._apply(fn, *args, **kwargs)
+        if getattr(self, "_network_views", None) is not None:  # not during __init__: built at its end
+            self._build_views()  # moved or cast tensors: views of the new parameter sets
+        return out
 
-    def network_views(self) -> dict[str, nn.Module]:
+    def _build_views(self) -> None:
         """The networks of :meth:`forward`, each a copy of the inner module computing with one of the
         loss's parameter sets, shared and not copied (so they follow optimiser, target and load steps)."""
-        views = getattr(self, "_network_views", None)
-        return views if views is not None else self._build_views()
-
-    @torch.compiler.disable  # dynamo would trace the deepcopies, recompiling their frames up to its limit
-    def _build_views(self) -> dict[str, nn.Module]:
         sets = {
             "actor": (self.actor_network, self.actor_network_params),
             "critic": (self.value_network, self.value_network_params),
@@ -65,14 +65,13 @@ class HERDDPGLoss(HERTargetMixin, DDPGLoss):
             "target_critic": (self.value_network, self.target_value_network_params),
         }
         self._network_views = {name: _bound(net, params) for name, (net, params) in sets.items()}
-        return self._network_views
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """``loss_value``, ``loss_actor`` and their metadata, as ``DDPGLoss.forward`` computes them."""
         actor, critic = self.actor_network, self.value_network
         if len(actor.in_keys) != 1 or critic.in_keys != [actor.in_keys[0], self.keys.action]:
             return super().forward(tensordict)  # networks of another shape: torchrl's own path
-        nets = self.network_views()
+        nets = self._network_views
         (x_key,), (_, a_key) = actor.in_keys, critic.in_keys
         x, nxt = tensordict.get(x_key).detach(), tensordict.get("next")
         with torch.no_grad():  # TD target: Q'(s', pi'(s')), clipped
