@@ -1,5 +1,5 @@
 # @package _global_
-# Ablation of the ensemble size K (paper Appendix D): vds-train -m experiment=ablation_ensemble_size
+# Ablation of the ensemble size K (paper Appendix F): vds-train -m experiment=ablation_ensemble_size
 defaults:
   - override /env: fetch_push
   - override /curriculum: vds

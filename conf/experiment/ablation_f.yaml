@@ -1,5 +1,5 @@
 # @package _global_
-# Ablation of the disagreement function f (paper Appendix D): vds-train -m experiment=ablation_f
+# Ablation of the disagreement function f (paper Appendix E): vds-train -m experiment=ablation_f
 defaults:
   - override /env: fetch_push
   - override /curriculum: vds

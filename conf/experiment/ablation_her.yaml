@@ -1,5 +1,5 @@
 # @package _global_
-# VDS with and without HER (paper Appendix D): vds-train -m experiment=ablation_her
+# VDS with and without HER (paper Appendix G): vds-train -m experiment=ablation_her
 defaults:
   - override /env: fetch_push
 

@@ -46,13 +46,16 @@ def fail(message: str, status: int = 2) -> None:
 def train(cfg: DictConfig) -> float:
     """Train one run; returns the final eval success rate (for Hydra sweepers)."""
     from vds_torchrl.errors import ConfigError
-    from vds_torchrl.validation import validate_config
+    from vds_torchrl.validation import key_for_another_curriculum, validate_config
 
     if not cfg.resume:  # before torch is imported: a bad override fails in well under a second
         try:
             validate_config(cfg)
         except ConfigError as err:
             fail(str(err))
+        overridden = {o.split("=", 1)[0].lstrip("+~") for o in HydraConfig.get().overrides.task}
+        if note := key_for_another_curriculum(cfg, overridden):
+            print(f"vds-train: note: {note}", file=sys.stderr, flush=True)
     from vds_torchrl.trainers import Interrupted, NonFiniteError, Trainer
     from vds_torchrl.trainers.checkpoint import (
         FILENAME,
@@ -101,13 +104,15 @@ def train(cfg: DictConfig) -> float:
             checkpoint = resolve_checkpoint(cfg.resume)
             run_dir = checkpoint.parent
             cfg = with_resume_overrides(checkpoint_config(load_checkpoint(checkpoint), checkpoint), cfg)
+        else:
+            refuse_occupied(run_dir)
         trainer = Trainer(cfg, run_dir, callbacks=run_callbacks(cfg))
         if checkpoint is not None:
             trainer.resume_from(checkpoint)
         else:  # a fresh run: keep its own .hydra files, which a later start in this folder would overwrite
             keep_original_hydra_files(run_dir)
     except (ConfigError, CheckpointError) as err:
-        if cfg.resume == "auto":  # a refused start leaves the folder's run described by its own .hydra files
+        if cfg.resume == "auto" or not cfg.resume:  # a refused start leaves the folder's run its own .hydra files
             restore_original_hydra_files(run_dir)
         fail(str(err))
     print(
@@ -121,14 +126,36 @@ def train(cfg: DictConfig) -> float:
         trainer.close()
     if not history:
         print(
-            f"vds-train: nothing left to train: the run has done its {trainer.n_epochs} epochs "
-            f"(resume with trainer.n_epochs=<more> to extend it); metrics in {run_dir / 'metrics.jsonl'}",
+            f"vds-train: nothing left to train: the run has done {trainer.epoch} epochs, trainer.n_epochs is "
+            f"{trainer.n_epochs} (resume with trainer.n_epochs=<more> to extend it); metrics in {run_dir / 'metrics.jsonl'}",
             flush=True,
         )
         return float("nan")
     final = history[-1]["eval/success_rate"]
     print(f"vds-train: done, final eval/success_rate {final:.3f}; metrics in {run_dir / 'metrics.jsonl'}", flush=True)
     return final
+
+
+def refuse_occupied(run_dir: Path) -> None:
+    """A fresh run does not write into a folder that holds another run's metrics or checkpoint (it would
+    append to its metrics and replace its checkpoint): raise a one-line ``ConfigError`` naming the ways out."""
+    from vds_torchrl.errors import ConfigError
+    from vds_torchrl.trainers.checkpoint import FILENAME, logged_epochs
+
+    metrics = run_dir / "metrics.jsonl"
+    held = [f"metrics.jsonl ({logged_epochs(run_dir)} epochs)"] if metrics.is_file() and metrics.stat().st_size else []
+    held += [FILENAME] if (run_dir / FILENAME).is_file() else []
+    if not held:
+        return
+    where = (
+        "give each job its own folder: hydra.sweep.subdir must name every swept key (e.g. add "
+        "${hydra:runtime.choices.algo} for algo=a,b)"
+        if in_multirun()
+        else "start elsewhere with hydra.run.dir=<new folder>"
+    )
+    raise ConfigError(
+        f"{run_dir} already holds a run ({', '.join(held)}), left as it was; continue it with resume=auto, or {where}"
+    )
 
 
 #: what a ``resume=<run>`` may change: the run's length and its side jobs, never what it learns

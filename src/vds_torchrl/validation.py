@@ -2,7 +2,8 @@
 
 Hydra and the schemas of :mod:`vds_torchrl.config` already refuse unknown keys, wrong types and
 unknown enum choices; :func:`validate_config` checks the rest once, at start, before any env or
-network is built. The rules are one table, :data:`RULES`: a key, a check and a hint, so a
+network is built: keys that Hydra's ``+key=`` let past the schema and the table below.
+:func:`key_for_another_curriculum` notes a ``curriculum.*`` value that the chosen curriculum ignores. The rules are one table, :data:`RULES`: a key, a check and a hint, so a
 failure is always the one line ``<key>=<value>: set <rule> (<hint>)``.
 """
 
@@ -123,16 +124,22 @@ def _env_ids() -> list[str]:
     return [spec.id for _, spec in ENVS.items()]
 
 
-def _vds(cfg: DictConfig) -> bool:
-    """The curriculum trains a value ensemble (the ``curriculum.ensemble_*`` keys matter)."""
-    return cfg.curriculum.method == "vds"
+@dataclass(frozen=True)
+class _Method:
+    """``when``: the curriculum is one of ``names`` (its keys matter); the rules with one say which
+    curricula read a ``curriculum.*`` key (:func:`key_for_another_curriculum`)."""
+
+    names: tuple[str, ...]
+
+    def __call__(self, cfg: DictConfig) -> bool:
+        return cfg.curriculum.method in self.names
 
 
-def _method(*names: str) -> Callable[[DictConfig], bool]:
-    """The curriculum is one of ``names`` (its keys matter)."""
-    return lambda cfg: cfg.curriculum.method in names
+def _method(*names: str) -> _Method:
+    return _Method(names)
 
 
+_vds = _method("vds")  # the curriculum trains a value ensemble (the curriculum.ensemble_* keys matter)
 _GMM, _BOX, _KDE = _method("alp_gmm", "covar_gmm"), _method("alp_gmm", "covar_gmm", "riac"), _method("mega", "omega")
 _GAN, _OMEGA = _method("goal_gan"), _method("omega")
 
@@ -220,6 +227,8 @@ RULES: tuple[Rule, ...] = (
     Rule("curriculum.ensemble_batch_size", at_least(1), "paper: 1000, vds_light: 256", when=_vds),
     Rule("curriculum.ensemble_n_batches", at_least(0), "paper: 100, vds_light: 40", when=_vds),
     Rule("curriculum.ensemble_lr", positive(), "paper: 1e-3", when=_vds),
+    Rule("curriculum.disagreement", Check(lambda v, _: True, lambda k, _: k), when=_vds),  # the enum checks it
+    Rule("curriculum.absolute_lp", Check(lambda v, _: True, lambda k, _: k), when=_method("covar_gmm")),
     Rule("curriculum.n_candidates", at_least(1), "mega: 500", when=_KDE),
     Rule("curriculum.random_ratio", within(0, 1, closed=True), "ALP-GMM authors: 0.2", when=_BOX),
     Rule("curriculum.bootstrap_episodes", at_least(0), "ALP-GMM authors: 250", when=_GMM),
@@ -274,8 +283,52 @@ def show(value: Any) -> str:
     return str(value)
 
 
+def unknown_keys(node: DictConfig, path: str = "") -> list[str]:
+    """Keys of ``node`` and its sub-configs that their schema dataclass lacks (added with ``+key=``)."""
+    schema, out = OmegaConf.get_type(node), []
+    if dataclasses.is_dataclass(schema):
+        fields = {f.name for f in dataclasses.fields(schema)}
+        out += [f"{path}{k}" for k in node.keys() if k not in fields]
+    for key in node.keys():
+        child = node._get_node(key)
+        if isinstance(child, DictConfig) and f"{path}{key}" not in out:
+            out += unknown_keys(child, f"{path}{key}.")
+    return out
+
+
+def key_for_another_curriculum(
+    cfg: DictConfig, overridden: set[str] | None = None, rules: tuple[Rule, ...] = RULES
+) -> str | None:
+    """A note on the first ``curriculum.*`` key set away from its schema default that only other curricula
+    read (None if there is none), among ``overridden`` keys if given (the command line's: presets such as
+    ``debug=smoke`` shrink every curriculum's keys). A note, not an error: a sweep over curricula shares them."""
+    from vds_torchrl.config import CurriculumConfig
+
+    readers: dict[str, set[str]] = {}
+    for rule in rules:
+        if rule.key.startswith("curriculum.") and isinstance(rule.when, _Method):
+            readers.setdefault(rule.key, set()).update(rule.when.names)
+    defaults = {f.name: f.default for f in dataclasses.fields(CurriculumConfig)}
+    method = cfg.curriculum.method
+    for key, names in readers.items():
+        field = key.removeprefix("curriculum.")
+        if overridden is not None and key not in overridden:
+            continue
+        if method not in names and OmegaConf.select(cfg, key) != defaults[field]:
+            return (
+                f"{key}={show(OmegaConf.select(cfg, key))} is ignored: curriculum {method} does not use it "
+                f"(read by: {', '.join(sorted(names))})"
+            )
+    return None
+
+
 def validate_config(cfg: DictConfig, rules: tuple[Rule, ...] = RULES) -> None:
     """Raise :class:`~vds_torchrl.errors.ConfigError` with ``<key>=<value>: <fix>`` for the first bad setting."""
+    if extra := unknown_keys(cfg):
+        raise ConfigError(
+            f"{extra[0]}: no such key (a + override adds it unchecked); check its spelling: "
+            "vds-train --cfg job lists every key"
+        )
     for rule in rules:
         try:
             if rule.when is not None and not rule.when(cfg):

@@ -37,7 +37,7 @@ from vds_torchrl.envs.registry import ENVS
 from vds_torchrl.errors import ConfigError
 from vds_torchrl.trainers import Trainer
 from vds_torchrl.trainers.builders import relabel_probability, resolve_device
-from vds_torchrl.validation import RULES, validate_config
+from vds_torchrl.validation import RULES, key_for_another_curriculum, validate_config
 
 CONF = Path(config_dir())
 ENV_CHOICES = sorted(p.stem for p in (CONF / "env").glob("*.yaml"))
@@ -208,6 +208,36 @@ def test_validate_config_messages():
 
 def test_ensemble_rules_only_apply_to_vds():
     validate_config(compose_config(["curriculum=uniform", "curriculum.ensemble_size=1"]))
+
+
+@pytest.mark.parametrize("override", ["+trainer.n_epoch=5", "+algo.policy_noise=0.1", "+foo=1", "+algo.her.k=4"])
+def test_plus_added_keys_outside_the_schema_are_refused(override):
+    """Hydra's ``+key=`` (which its own error for a typo recommends) adds a key past the struct schema."""
+    key = override.removeprefix("+").split("=")[0]
+    with pytest.raises(ConfigError, match=rf"^{key}: no such key"):
+        validate_config(compose_config([override]))
+
+
+def test_curriculum_keys_another_curriculum_reads_get_a_note():
+    """Only keys set on the command line: presets such as debug=smoke shrink every curriculum's keys."""
+    assert key_for_another_curriculum(compose_config(["debug=smoke"]), overridden=set()) is None
+    note = key_for_another_curriculum(
+        compose_config(["curriculum=uniform", "curriculum.ensemble_size=7"]), {"curriculum.ensemble_size"}
+    )
+    assert note == "curriculum.ensemble_size=7 is ignored: curriculum uniform does not use it (read by: vds)"
+    for curriculum, key in [("vds", "curriculum.ensemble_size=7"), ("covar_gmm", "curriculum.absolute_lp=true")]:
+        cfg = compose_config([f"curriculum={curriculum}", key])
+        assert key_for_another_curriculum(cfg, {key.split("=")[0]}) is None
+
+
+def test_every_curriculum_key_says_which_curricula_read_it():
+    """So that the note above covers every method-specific key, a new one included."""
+    readers = {rule.key for rule in RULES if rule.key.startswith("curriculum.") and hasattr(rule.when, "names")}
+    fields = {f"curriculum.{f.name}" for f in dataclasses.fields(CurriculumConfig)} - {
+        "curriculum.name",
+        "curriculum.method",
+    }
+    assert fields <= readers, sorted(fields - readers)
 
 
 def test_trainer_validates_before_building(tmp_path):

@@ -219,6 +219,33 @@ def test_resume_auto_in_existing_folder(compose, tmp_path):
     assert "seed=7" not in (tmp_path / ".hydra" / "overrides.yaml").read_text()
 
 
+def test_fresh_run_refuses_a_folder_holding_a_run(tmp_path):
+    """A second start without resume= in a run's folder (or two sweep jobs the subdir does not tell apart)
+    would append to its metrics and replace its checkpoint: it is refused in one line, the run left as it was."""
+    from omegaconf import OmegaConf
+
+    env = dict(os.environ, RL_WARNINGS="0")
+    base = ["debug=smoke", "env=maze_a", "logger=none", "algo.hidden=16"]
+    assert subprocess.run(cli(*base, f"hydra.run.dir={tmp_path}"), env=env, capture_output=True).returncode == 0
+    logged, saved = (tmp_path / "metrics.jsonl").read_text(), (tmp_path / "checkpoint.pt").read_bytes()
+    again = subprocess.run(cli(*base, "seed=7", f"hydra.run.dir={tmp_path}"), env=env, capture_output=True, text=True)
+    lines = [line for line in again.stderr.splitlines() if line.strip()]
+    assert again.returncode == 2 and len(lines) == 1, again.stderr[-2000:]
+    assert "already holds a run" in lines[0] and "resume=auto" in lines[0] and "hydra.run.dir" in lines[0]
+    assert (tmp_path / "metrics.jsonl").read_text() == logged
+    assert (tmp_path / "checkpoint.pt").read_bytes() == saved
+    assert OmegaConf.load(tmp_path / ".hydra" / "config.yaml").seed == 0
+    # a sweep over a group the default subdir does not name: the first job runs, the second is refused
+    sweep = tmp_path / "sweep"
+    out = subprocess.run(
+        cli("-m", *base, "algo=ddpg_her,td3_her", f"hydra.sweep.dir={sweep}"), env=env, capture_output=True, text=True
+    )
+    (job,) = [p.parent for p in sweep.rglob("metrics.jsonl")]
+    assert [m["epoch"] for m in read_metrics(job)] == [1]
+    assert OmegaConf.load(job / ".hydra" / "config.yaml").algo.name == "ddpg"
+    assert out.returncode != 0 and "hydra.sweep.subdir" in out.stderr
+
+
 def test_resume_auto_in_a_committed_run_folder_keeps_its_metrics(compose, tmp_path):
     """A fresh checkout holds a sweep's metric files and configs but not its checkpoints (git ignores them)."""
     from omegaconf import OmegaConf
@@ -325,6 +352,14 @@ def test_pickled_code_refused(tmp_path):
     torch.save({"format": ckpt.FORMAT, "loss": _Payload()}, path)
     with pytest.raises(CheckpointError, match="evil.pt: refused, the file carries pickled code"):
         load_checkpoint(path)
+
+
+def test_random_bytes_are_a_damaged_file_not_pickled_code(tmp_path):
+    """Junk fails the weights-only unpickler too, but it is no code to refuse: say the file is damaged."""
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(bytes(range(256)) * 20)
+    with pytest.raises(CheckpointError, match="junk.pt: truncated or not a torch checkpoint"):
+        load_checkpoint(junk)
 
 
 def test_truncated_and_foreign_files(compose, tiny, tmp_path):
@@ -444,6 +479,8 @@ def test_resume_extends_a_finished_run_and_refuses_other_changes(tmp_path):
     longer = subprocess.run(cli(*again, "trainer.n_epochs=2"), env=env, capture_output=True, text=True, timeout=300)
     assert longer.returncode == 0, longer.stderr[-2000:]
     assert [m["epoch"] for m in read_metrics(run_dir)] == [1, 2]
+    shorter = subprocess.run(cli(*again, "trainer.n_epochs=1"), env=env, capture_output=True, text=True, timeout=300)
+    assert "has done 2 epochs, trainer.n_epochs is 1" in shorter.stdout, shorter.stdout[-2000:]
     changed = subprocess.run(cli(*again, "algo.lr_actor=0.5"), env=env, capture_output=True, text=True, timeout=300)
     assert changed.returncode == 2 and "Traceback" not in changed.stderr
     lines = [line for line in changed.stderr.splitlines() if line.strip()]

@@ -63,9 +63,13 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
+        # torch names the class a pickle asks for ("Unsupported global: ..."); anything else is a damaged file
+        reason = next((line.strip() for line in str(err).splitlines() if "Unsupported global" in line), None)
+        if reason is None:
+            raise CheckpointError(f"{path}: truncated or not a torch checkpoint (unpickling failed)") from None
         raise CheckpointError(
-            f"{path}: refused, the file carries pickled code or objects (weights_only load failed: "
-            f"{str(err).splitlines()[0][:160]}); only load checkpoints you trust with torch.load directly"
+            f"{path}: refused, the file carries pickled code or objects ({reason.split('. ')[0][:160]}); "
+            "only load checkpoints you trust with torch.load directly"
         ) from None
     except (EOFError, RuntimeError, zipfile.BadZipFile, ValueError, OSError) as err:
         raise CheckpointError(
