@@ -1,0 +1,12 @@
+- env=fetch_push
+- curriculum=vds_light
+- seed=4
+- experiment=paper_fetch
+- trainer.n_epochs=60
+- viz.every=0
+- trainer.precision=bf16
+- trainer.overlap=true
+- trainer.num_threads=1
+- trainer.progress_bar=false
+- logger=csv
+- resume=auto
