@@ -23,3 +23,7 @@ hydra:
     subdir: ${env.name}/${hydra:runtime.choices.curriculum}/seed=${seed}
   job:
     chdir: false  # runs keep the launch directory as their working directory
+  help:  # what vds-train --help prints around Hydra's list of groups and the composed config
+    app_name: vds-train  # the command's name (Hydra's default is the module's, cli)
+    header: "vds-train: goal-conditioned DDPG+HER (TD3, SAC) with goal curricula (VDS, ALP-GMM, Covar-GMM, RIAC, GoalGAN, MEGA, OMEGA). Pick components with group=choice; the schema/* groups are the typed schemas behind them, not choices.\n"  # first lines
+    footer: "Every key: vds-train --cfg job. Sweeps: vds-train -m ... (docs/sweeps.md). Hydra's own flags: vds-train --hydra-help.\n"  # last line

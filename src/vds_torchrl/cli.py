@@ -229,22 +229,42 @@ def check_same_run(saved: DictConfig, composed: DictConfig, checkpoint: Path) ->
         )
 
 
+#: Hydra flags that take a value (``--cfg job``), so the value is not read as an override
+VALUE_FLAGS = ("--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd")
+
+
 def precheck_overrides(argv: list[str]) -> None:
     """Compose a single run's overrides once before Hydra does, so that a misspelt key, a key the
     chosen component does not have (``algo.policy_noise`` on DDPG) or an unknown choice fails in
-    one line instead of Hydra's multi-line report. Sweeps (``-m``) and Hydra's own flags are left to Hydra."""
-    if any(a.startswith("-") for a in argv):
+    one line instead of Hydra's multi-line report. With ``--cfg``, which prints the config and runs
+    nothing, the start-up validation runs here too. Sweeps (``-m``) and Hydra's other flags are left to Hydra."""
+    flags = [a for a in argv if a.startswith("-")]
+    printing = any(a in ("--cfg", "-c") or a.startswith("--cfg=") for a in flags)
+    if flags and not (printing and not {"-m", "--multirun", "--help", "-h", "--hydra-help"} & set(flags)):
         return
-    overrides = [a for a in argv if not a.lstrip("+~").startswith("hydra")]
+    values = {i + 1 for i, a in enumerate(argv) if a in VALUE_FLAGS}
+    overrides = [
+        a
+        for i, a in enumerate(argv)
+        if i not in values and not a.startswith("-") and not a.lstrip("+~").startswith("hydra")
+    ]
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
     from vds_torchrl.config import compose_config
 
     try:
-        compose_config(overrides)
+        cfg = compose_config(overrides)
     except (HydraException, OmegaConfBaseException) as err:
         fail(one_line(err))
+    if printing and not cfg.resume:
+        from vds_torchrl.errors import ConfigError
+        from vds_torchrl.validation import validate_config
+
+        try:
+            validate_config(cfg)
+        except ConfigError as err:
+            fail(str(err))
 
 
 def one_line(err: BaseException) -> str:

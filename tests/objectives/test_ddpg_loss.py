@@ -193,3 +193,18 @@ def test_forward_after_the_loss_is_cast():
     assert fast["loss_value"].dtype == torch.float64
     for key in ("loss_value", "loss_actor", "target_value"):  # close, not equal: torchrl's gamma stays fp32
         torch.testing.assert_close(fast[key], ref[key], msg=key)
+
+
+def test_building_the_loss_does_not_warn_of_a_missing_target_updater(monkeypatch):
+    """The loss binds its target parameter sets at construction, before the agent attaches SoftUpdate:
+    torchrl's "no target network updater" warning (on every vds-train start) would be a false alarm."""
+    import warnings
+
+    import torchrl.objectives.common as common
+    from torchrl.objectives import SoftUpdate
+
+    monkeypatch.setattr(common, "rl_warnings", lambda: True)  # the suite runs with RL_WARNINGS=0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        SoftUpdate(make_loss(), eps=0.95)
+    assert not [w for w in caught if "target network updater" in str(w.message)]

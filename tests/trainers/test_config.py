@@ -332,6 +332,7 @@ CLI_BAD = [
     ("algo.layers=0", "algo.layers"),
     ("curriculum=vds curriculum.ensemble_size=1", "curriculum.ensemble_size"),
     ("algo.batch_size=2000000", "algo.batch_size"),
+    ("--cfg job algo.polyak=1.5", "algo.polyak"),  # printing a config checks it as a start does
 ]
 CLI_HYDRA = [
     ("device=gpu", "Invalid value 'gpu'"),
@@ -339,6 +340,7 @@ CLI_HYDRA = [
     ("algo.policy_noise=0.1", "algo.policy_noise: not a key"),  # TD3's option on DDPG
     ("curriculum=foo", "curriculum=foo: unknown choice; choose one of alp_gmm"),
     ("algo.batch_size=abc", "algo.batch_size=abc: Value 'abc'"),
+    ("+trainer.n_epoch=5", "trainer.n_epoch: no such key"),  # + adds a key past the schema
 ]
 
 

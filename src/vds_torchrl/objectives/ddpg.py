@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import re
+import warnings
 
 import torch
 import torch.nn.functional as F
@@ -57,12 +59,15 @@ class HERDDPGLoss(HERTargetMixin, DDPGLoss):
     def _build_views(self) -> None:
         """The networks of :meth:`forward`, each a copy of the inner module computing with one of the
         loss's parameter sets, shared and not copied (so they follow optimiser, target and load steps)."""
+        with warnings.catch_warnings():  # built before the agent attaches its SoftUpdate: not a missing updater
+            warnings.filterwarnings("ignore", message=re.escape(self.TARGET_NET_WARNING))
+            targets = self.target_actor_network_params, self.target_value_network_params
         sets = {
             "actor": (self.actor_network, self.actor_network_params),
             "critic": (self.value_network, self.value_network_params),
             "critic_detached": (self.value_network, self.value_network_params.detach()),
-            "target_actor": (self.actor_network, self.target_actor_network_params),
-            "target_critic": (self.value_network, self.target_value_network_params),
+            "target_actor": (self.actor_network, targets[0]),
+            "target_critic": (self.value_network, targets[1]),
         }
         self._network_views = {name: _bound(net, params) for name, (net, params) in sets.items()}
 

@@ -312,7 +312,7 @@ def render_goal_figures(trainer, out_dir: str | Path, epoch: int, grid: int = 41
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="python -m vds_torchrl.viz.heatmaps",
+        prog="vds-heatmaps",
         description="Goal-space figures (success, Q and goal distribution per goal) from a run's checkpoint.",
     )
     p.add_argument("target", type=Path, help="run folder (holding checkpoint.pt) or a checkpoint file")
