@@ -13,6 +13,12 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from vds_torchrl.config import config_dir, register_configs
+from vds_torchrl.run_folder import (
+    RunLock,
+    keep_original_hydra_files,
+    restore_original_hydra_files,
+    write_own_hydra_files,
+)
 
 log = logging.getLogger("vds_torchrl")
 
@@ -51,29 +57,46 @@ def train(cfg: DictConfig) -> float:
     if not cfg.resume:  # before torch is imported: a bad override fails in well under a second
         try:
             validate_config(cfg)
-        except ConfigError as err:
+        except ConfigError as err:  # Hydra has rewritten the folder's .hydra files: a run there keeps its own
+            restore_original_hydra_files(HydraConfig.get().runtime.output_dir)
             fail(str(err))
         overridden = {o.split("=", 1)[0].lstrip("+~") for o in HydraConfig.get().overrides.task}
         if note := key_for_another_curriculum(cfg, overridden):
             print(f"vds-train: note: {note}", file=sys.stderr, flush=True)
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    lock = RunLock(run_dir)
+    try:
+        return train_in_folder(cfg, run_dir, lock)
+    finally:
+        lock.release()  # a sweep's next job in this process may use the folder
+
+
+def train_in_folder(cfg: DictConfig, run_dir: Path, lock: RunLock) -> float:
+    """:func:`train` once the config is valid: pick the folder's checkpoint or start fresh, holding ``lock``."""
+    from vds_torchrl.errors import ConfigError
     from vds_torchrl.trainers import Interrupted, NonFiniteError, Trainer
     from vds_torchrl.trainers.checkpoint import (
         FILENAME,
         CheckpointError,
         checkpoint_config,
-        keep_original_hydra_files,
         load_checkpoint,
         logged_epochs,
         resolve_checkpoint,
-        restore_original_hydra_files,
         saved_run_config,
         set_aside_metrics,
     )
     from vds_torchrl.viz.callbacks import run_callbacks
 
-    run_dir = Path(HydraConfig.get().runtime.output_dir)
-    checkpoint = None
+    checkpoint, hydra_dir = None, run_dir  # hydra_dir: where Hydra wrote this start's .hydra files
     try:
+        if cfg.resume and cfg.resume != "auto":  # continue the original run in its own folder
+            checkpoint = resolve_checkpoint(cfg.resume)
+            run_dir = lock.run_dir = checkpoint.parent
+        if not lock.acquire():
+            raise ConfigError(
+                f"{run_dir}: another vds-train is training in this folder; wait for it, or give this run its own "
+                "folder (hydra.run.dir, or in a sweep a hydra.sweep.subdir that names every swept key)"
+            )
         if cfg.resume == "auto":
             checkpoint = run_dir / FILENAME if (run_dir / FILENAME).is_file() else None
             if checkpoint is not None:  # the folder's run must be this config's run, not another one's
@@ -99,21 +122,20 @@ def train(cfg: DictConfig) -> float:
                     f"starting it again from epoch 0 (the old metrics are kept as {moved})",
                     flush=True,
                 )
-        elif cfg.resume:
-            # continue the original run in its own folder with its own config
-            checkpoint = resolve_checkpoint(cfg.resume)
-            run_dir = checkpoint.parent
+        elif checkpoint is not None:
             cfg = with_resume_overrides(checkpoint_config(load_checkpoint(checkpoint), checkpoint), cfg)
         else:
             refuse_occupied(run_dir)
+        if checkpoint is None:  # a fresh run: its own .hydra files (a simultaneous start's Hydra may have
+            # written over them), and a copy that a later start in this folder, whose Hydra rewrites them, restores
+            write_own_hydra_files(run_dir, cfg, list(HydraConfig.get().overrides.task))
+            keep_original_hydra_files(run_dir)
         trainer = Trainer(cfg, run_dir, callbacks=run_callbacks(cfg))
         if checkpoint is not None:
             trainer.resume_from(checkpoint)
-        else:  # a fresh run: keep its own .hydra files, which a later start in this folder would overwrite
-            keep_original_hydra_files(run_dir)
     except (ConfigError, CheckpointError) as err:
         if cfg.resume == "auto" or not cfg.resume:  # a refused start leaves the folder's run its own .hydra files
-            restore_original_hydra_files(run_dir)
+            restore_original_hydra_files(hydra_dir)
         fail(str(err))
     print(
         f"vds-train: run folder {run_dir}" + (f" (resumed at epoch {trainer.epoch})" if checkpoint else ""), flush=True
@@ -240,7 +262,8 @@ def precheck_overrides(argv: list[str]) -> None:
     nothing, the start-up validation runs here too. Sweeps (``-m``) and Hydra's other flags are left to Hydra."""
     flags = [a for a in argv if a.startswith("-")]
     printing = any(a in ("--cfg", "-c") or a.startswith("--cfg=") for a in flags)
-    if flags and not (printing and not {"-m", "--multirun", "--help", "-h", "--hydra-help"} & set(flags)):
+    others = set(flags) - {"--cfg", "-c"} - {a for a in flags if a.startswith("--cfg=")}
+    if flags and not (printing and not others - {"--package", "-p"}):  # another config folder, a sweep, help
         return
     values = {i + 1 for i, a in enumerate(argv) if a in VALUE_FLAGS}
     overrides = [

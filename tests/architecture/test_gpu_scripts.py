@@ -97,6 +97,9 @@ def test_tree_slims_under_the_device_limit_and_restores(tmp_path):
     assert travelling < DEVICE_LIMIT_MIB // 4, slim  # the code, conf and tests alone: room for the wheels
     assert (clone / "docs" / "results" / "README.md").is_file()  # only the index changed
     assert "docs/results/" in status()
+    commit = subprocess.run(["git", "commit", "-q", "--allow-empty", "-m", "x"], cwd=clone, capture_output=True)
+    assert commit.returncode != 0  # the slim index must not be committed: its hook refuses
     tree("restore")
     assert status() == before
     assert "/docs/results/" not in (clone / ".git" / "info" / "exclude").read_text()
+    assert not (clone / ".git" / "hooks" / "pre-commit").exists()

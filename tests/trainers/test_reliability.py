@@ -235,6 +235,10 @@ def test_fresh_run_refuses_a_folder_holding_a_run(tmp_path):
     assert (tmp_path / "metrics.jsonl").read_text() == logged
     assert (tmp_path / "checkpoint.pt").read_bytes() == saved
     assert OmegaConf.load(tmp_path / ".hydra" / "config.yaml").seed == 0
+    # a start refused by the config check leaves the folder's .hydra files as they were too
+    bad = subprocess.run(cli(*base, "seed=9", "+foo=1", f"hydra.run.dir={tmp_path}"), env=env, capture_output=True)
+    assert bad.returncode == 2 and OmegaConf.load(tmp_path / ".hydra" / "config.yaml").seed == 0
+    assert "foo" not in (tmp_path / ".hydra" / "overrides.yaml").read_text()
     # a sweep over a group the default subdir does not name: the first job runs, the second is refused
     sweep = tmp_path / "sweep"
     out = subprocess.run(
@@ -244,6 +248,24 @@ def test_fresh_run_refuses_a_folder_holding_a_run(tmp_path):
     assert [m["epoch"] for m in read_metrics(job)] == [1]
     assert OmegaConf.load(job / ".hydra" / "config.yaml").algo.name == "ddpg"
     assert out.returncode != 0 and "hydra.sweep.subdir" in out.stderr
+    # ... also when both jobs start at once (the parallel launcher): the folder lock refuses the second
+    sweep = tmp_path / "parallel"
+    jobs = ["hydra/launcher=parallel", "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={sweep}"]
+    out = subprocess.run(cli("-m", *base, "algo=ddpg_her,td3_her", *jobs), env=env, capture_output=True, text=True)
+    (job,) = [p.parent for p in sweep.rglob("metrics.jsonl")]
+    assert [m["epoch"] for m in read_metrics(job)] == [1], out.stderr[-2000:]
+    trained = ckpt.checkpoint_config(load_checkpoint(job / "checkpoint.pt"), job).algo.name
+    assert OmegaConf.load(job / ".hydra" / "config.yaml").algo.name == trained  # the record is the run's own
+
+
+def test_run_lock_is_exclusive_and_released(tmp_path):
+    from vds_torchrl.run_folder import RunLock
+
+    first, second = RunLock(tmp_path), RunLock(tmp_path)
+    assert first.acquire() and not second.acquire()
+    first.release()
+    assert second.acquire()
+    second.release()
 
 
 def test_resume_auto_in_a_committed_run_folder_keeps_its_metrics(compose, tmp_path):
@@ -354,12 +376,27 @@ def test_pickled_code_refused(tmp_path):
         load_checkpoint(path)
 
 
-def test_random_bytes_are_a_damaged_file_not_pickled_code(tmp_path):
-    """Junk fails the weights-only unpickler too, but it is no code to refuse: say the file is damaged."""
+class _Shell:
+    def __reduce__(self):
+        return (os.system, ("echo this would run a shell command",))
+
+
+@pytest.mark.parametrize("content", [bytes(range(256)) * 20, b"hello", b"junk bytes\n"], ids=["bytes", "hello", "text"])
+def test_random_bytes_are_a_damaged_file_not_pickled_code(tmp_path, content):
+    """Junk fails the weights-only unpickler too (or reads as opcodes of a missing memo), but it is no code
+    to refuse: say the file is damaged, in one line."""
     junk = tmp_path / "junk.pt"
-    junk.write_bytes(bytes(range(256)) * 20)
+    junk.write_bytes(content)
     with pytest.raises(CheckpointError, match="junk.pt: truncated or not a torch checkpoint"):
         load_checkpoint(junk)
+
+
+def test_a_blocked_module_is_refused_as_pickled_code(tmp_path):
+    """torch words the refusal of a blocked module (posix.system) differently from an unknown global."""
+    path = tmp_path / "shell.pt"
+    torch.save({"format": ckpt.FORMAT, "loss": _Shell()}, path)
+    with pytest.raises(CheckpointError, match="shell.pt: refused, the file carries pickled code"):
+        load_checkpoint(path)
 
 
 def test_truncated_and_foreign_files(compose, tiny, tmp_path):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import pickle
 import random
+import re
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,11 @@ import numpy as np
 import torch
 
 from vds_torchrl.metrics_file import metric_epoch, read_metric_rows
+from vds_torchrl.run_folder import (  # noqa: F401 - the .hydra helpers, re-exported where they used to live
+    ORIGINAL_HYDRA,
+    keep_original_hydra_files,
+    restore_original_hydra_files,
+)
 
 FORMAT = "vds_torchrl/checkpoint-v1"
 FILENAME = "checkpoint.pt"
@@ -63,15 +69,17 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
-        # torch names the class a pickle asks for ("Unsupported global: ..."); anything else is a damaged file
-        reason = next((line.strip() for line in str(err).splitlines() if "Unsupported global" in line), None)
+        # torch names the global a pickle asks for ("Unsupported global: GLOBAL builtins.print ...", "Trying to
+        # load unsupported GLOBAL posix.system whose module posix is blocked"); anything else is a damaged file
+        reason = next((line.strip() for line in str(err).splitlines() if re.search(r"\bGLOBAL\b", line, re.I)), None)
         if reason is None:
             raise CheckpointError(f"{path}: truncated or not a torch checkpoint (unpickling failed)") from None
         raise CheckpointError(
             f"{path}: refused, the file carries pickled code or objects ({reason.split('. ')[0][:160]}); "
             "only load checkpoints you trust with torch.load directly"
         ) from None
-    except (EOFError, RuntimeError, zipfile.BadZipFile, ValueError, OSError) as err:
+    except (EOFError, RuntimeError, zipfile.BadZipFile, ValueError, OSError, KeyError, IndexError) as err:
+        # KeyError / IndexError: junk that the unpickler reads as opcodes with missing memo entries
         raise CheckpointError(
             f"{path}: truncated or not a torch checkpoint ({type(err).__name__}: {str(err)[:160]})"
         ) from None
@@ -194,7 +202,6 @@ def logged_epochs(run_dir: str | Path) -> int:
 
 #: what a run started again in its folder sets aside (metric files and figures; its .hydra files it replaces)
 SET_ASIDE = ("metrics.jsonl", "csv", "figures")
-ORIGINAL_HYDRA = ".hydra/original"  # a copy of the run's own .hydra/*.yaml: Hydra rewrites them at every start
 
 
 def set_aside_metrics(run_dir: str | Path) -> list[Path]:
@@ -213,27 +220,3 @@ def set_aside_metrics(run_dir: str | Path) -> list[Path]:
         source.replace(target)
         moved.append(target)
     return moved
-
-
-def keep_original_hydra_files(run_dir: str | Path) -> None:
-    """Copy the run's ``.hydra/*.yaml`` (written by Hydra for this start) to ``.hydra/original/``."""
-    import shutil
-
-    hydra_dir, original = Path(run_dir) / ".hydra", Path(run_dir) / ORIGINAL_HYDRA
-    if hydra_dir.is_dir():
-        original.mkdir(parents=True, exist_ok=True)
-        for path in hydra_dir.glob("*.yaml"):
-            shutil.copy2(path, original / path.name)
-
-
-def restore_original_hydra_files(run_dir: str | Path) -> Path | None:
-    """Put the run's own ``.hydra/*.yaml`` back over the ones Hydra wrote for this start; returns the original
-    ``config.yaml`` (None for folders made before originals were kept)."""
-    import shutil
-
-    hydra_dir, original = Path(run_dir) / ".hydra", Path(run_dir) / ORIGINAL_HYDRA
-    if not (original / "config.yaml").is_file():
-        return None
-    for path in original.glob("*.yaml"):
-        shutil.copy2(path, hydra_dir / path.name)
-    return original / "config.yaml"
