@@ -165,7 +165,8 @@ def refuse_occupied(run_dir: Path) -> None:
     from vds_torchrl.trainers.checkpoint import FILENAME, logged_epochs
 
     metrics = run_dir / "metrics.jsonl"
-    held = [f"metrics.jsonl ({logged_epochs(run_dir)} epochs)"] if metrics.is_file() and metrics.stat().st_size else []
+    n = logged_epochs(run_dir)
+    held = [f"metrics.jsonl ({n} epoch{'' if n == 1 else 's'})"] if metrics.is_file() and metrics.stat().st_size else []
     held += [FILENAME] if (run_dir / FILENAME).is_file() else []
     if not held:
         return

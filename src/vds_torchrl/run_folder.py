@@ -9,10 +9,14 @@ them apart both find the folder empty).
 
 from __future__ import annotations
 
-import fcntl
 import os
 import shutil
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: runs go unlocked
+    fcntl = None
 
 ORIGINAL_HYDRA = ".hydra/original"  # a copy of the run's own .hydra/*.yaml: Hydra rewrites them at every start
 
@@ -52,7 +56,8 @@ class RunLock:
     """An exclusive, non-blocking ``flock`` on the run folder itself, held while a run trains in it.
 
     ``acquire()`` returns False when another process holds it; the lock goes with the process (also when
-    it is killed), so a crashed run never leaves a stale lock behind.
+    it is killed), so a crashed run never leaves a stale lock behind. Where the file system has no ``flock``
+    (some network mounts) or the platform no ``fcntl``, the run goes on unlocked rather than being refused.
     """
 
     def __init__(self, run_dir: str | Path) -> None:
@@ -60,12 +65,17 @@ class RunLock:
 
     def acquire(self) -> bool:
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        if fcntl is None:
+            return True
         fd = os.open(self.run_dir, os.O_RDONLY)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        except BlockingIOError:  # held by another process
             os.close(fd)
             return False
+        except OSError:  # no flock on this file system (ENOLCK, EINVAL, ...): unlocked, not refused
+            os.close(fd)
+            return True
         self._fd = fd
         return True
 

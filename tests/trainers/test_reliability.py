@@ -268,6 +268,21 @@ def test_run_lock_is_exclusive_and_released(tmp_path):
     second.release()
 
 
+def test_run_lock_goes_on_unlocked_where_the_file_system_has_no_flock(tmp_path, monkeypatch):
+    """Some network mounts answer flock with ENOLCK: a run there must train, not be refused as busy."""
+    import errno
+
+    from vds_torchrl import run_folder
+
+    def no_flock(fd, op):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(run_folder.fcntl, "flock", no_flock)
+    lock = run_folder.RunLock(tmp_path)
+    assert lock.acquire()
+    lock.release()
+
+
 def test_resume_auto_in_a_committed_run_folder_keeps_its_metrics(compose, tmp_path):
     """A fresh checkout holds a sweep's metric files and configs but not its checkpoints (git ignores them)."""
     from omegaconf import OmegaConf
