@@ -54,16 +54,16 @@ def train(cfg: DictConfig) -> float:
     from vds_torchrl.errors import ConfigError
     from vds_torchrl.validation import key_for_another_curriculum, validate_config
 
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
     if not cfg.resume:  # before torch is imported: a bad override fails in well under a second
         try:
             validate_config(cfg)
         except ConfigError as err:  # Hydra has rewritten the folder's .hydra files: a run there keeps its own
-            restore_original_hydra_files(HydraConfig.get().runtime.output_dir)
+            restore_original_hydra_files(run_dir)
             fail(str(err))
         overridden = {o.split("=", 1)[0].lstrip("+~") for o in HydraConfig.get().overrides.task}
         if note := key_for_another_curriculum(cfg, overridden):
             print(f"vds-train: note: {note}", file=sys.stderr, flush=True)
-    run_dir = Path(HydraConfig.get().runtime.output_dir)
     lock = RunLock(run_dir)
     try:
         return train_in_folder(cfg, run_dir, lock)
@@ -87,7 +87,7 @@ def train_in_folder(cfg: DictConfig, run_dir: Path, lock: RunLock) -> float:
     )
     from vds_torchrl.viz.callbacks import run_callbacks
 
-    checkpoint, hydra_dir = None, run_dir  # hydra_dir: where Hydra wrote this start's .hydra files
+    checkpoint = None
     try:
         if cfg.resume and cfg.resume != "auto":  # continue the original run in its own folder
             checkpoint = resolve_checkpoint(cfg.resume)
@@ -135,7 +135,7 @@ def train_in_folder(cfg: DictConfig, run_dir: Path, lock: RunLock) -> float:
             trainer.resume_from(checkpoint)
     except (ConfigError, CheckpointError) as err:
         if cfg.resume == "auto" or not cfg.resume:  # a refused start leaves the folder's run its own .hydra files
-            restore_original_hydra_files(hydra_dir)
+            restore_original_hydra_files(run_dir)  # (the folder Hydra wrote this start's files to)
         fail(str(err))
     print(
         f"vds-train: run folder {run_dir}" + (f" (resumed at epoch {trainer.epoch})" if checkpoint else ""), flush=True
@@ -252,8 +252,8 @@ def check_same_run(saved: DictConfig, composed: DictConfig, checkpoint: Path) ->
         )
 
 
-#: Hydra flags that take a value (``--cfg job``), so the value is not read as an override
-VALUE_FLAGS = ("--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd")
+#: the Hydra flags a config print may carry; each takes a value (``--cfg job``), not read as an override
+PRINT_FLAGS = ("--cfg", "-c", "--package", "-p")
 
 
 def precheck_overrides(argv: list[str]) -> None:
@@ -263,10 +263,9 @@ def precheck_overrides(argv: list[str]) -> None:
     nothing, the start-up validation runs here too. Sweeps (``-m``) and Hydra's other flags are left to Hydra."""
     flags = [a for a in argv if a.startswith("-")]
     printing = any(a in ("--cfg", "-c") or a.startswith("--cfg=") for a in flags)
-    others = set(flags) - {"--cfg", "-c"} - {a for a in flags if a.startswith("--cfg=")}
-    if flags and not (printing and not others - {"--package", "-p"}):  # another config folder, a sweep, help
-        return
-    values = {i + 1 for i, a in enumerate(argv) if a in VALUE_FLAGS}
+    if flags and not (printing and all(a in PRINT_FLAGS or a.startswith("--cfg=") for a in flags)):
+        return  # a sweep, help, another config folder: Hydra's
+    values = {i + 1 for i, a in enumerate(argv) if a in PRINT_FLAGS}
     overrides = [
         a
         for i, a in enumerate(argv)

@@ -2,9 +2,10 @@
 
 Hydra and the schemas of :mod:`vds_torchrl.config` already refuse unknown keys, wrong types and
 unknown enum choices; :func:`validate_config` checks the rest once, at start, before any env or
-network is built: keys that Hydra's ``+key=`` let past the schema and the table below.
-:func:`key_for_another_curriculum` notes a ``curriculum.*`` value that the chosen curriculum ignores. The rules are one table, :data:`RULES`: a key, a check and a hint, so a
-failure is always the one line ``<key>=<value>: set <rule> (<hint>)``.
+network is built: keys that Hydra's ``+key=`` let past the schema, and the rules. The rules are
+one table, :data:`RULES`: a key, a check and a hint, so a failure is always the one line
+``<key>=<value>: set <rule> (<hint>)``. :func:`key_for_another_curriculum` notes a ``curriculum.*``
+value that the chosen curriculum ignores.
 """
 
 from __future__ import annotations
@@ -139,6 +140,8 @@ def _method(*names: str) -> _Method:
     return _Method(names)
 
 
+#: the check of a key whose values its type already limits: its rule only says which curricula read it
+_TYPED = Check(lambda v, _: True, lambda k, _: k)
 _vds = _method("vds")  # the curriculum trains a value ensemble (the curriculum.ensemble_* keys matter)
 _GMM, _BOX, _KDE = _method("alp_gmm", "covar_gmm"), _method("alp_gmm", "covar_gmm", "riac"), _method("mega", "omega")
 _GAN, _OMEGA = _method("goal_gan"), _method("omega")
@@ -227,8 +230,8 @@ RULES: tuple[Rule, ...] = (
     Rule("curriculum.ensemble_batch_size", at_least(1), "paper: 1000, vds_light: 256", when=_vds),
     Rule("curriculum.ensemble_n_batches", at_least(0), "paper: 100, vds_light: 40", when=_vds),
     Rule("curriculum.ensemble_lr", positive(), "paper: 1e-3", when=_vds),
-    Rule("curriculum.disagreement", Check(lambda v, _: True, lambda k, _: k), when=_vds),  # the enum checks it
-    Rule("curriculum.absolute_lp", Check(lambda v, _: True, lambda k, _: k), when=_method("covar_gmm")),
+    Rule("curriculum.disagreement", _TYPED, when=_vds),  # an enum
+    Rule("curriculum.absolute_lp", _TYPED, when=_method("covar_gmm")),  # a bool
     Rule("curriculum.n_candidates", at_least(1), "mega: 500", when=_KDE),
     Rule("curriculum.random_ratio", within(0, 1, closed=True), "ALP-GMM authors: 0.2", when=_BOX),
     Rule("curriculum.bootstrap_episodes", at_least(0), "ALP-GMM authors: 250", when=_GMM),

@@ -273,7 +273,7 @@ def test_every_committed_run_keeps_a_copy_of_its_own_hydra_files():
     ``.hydra/original`` only, so a run folder without that copy would lose the record of the config it was run with."""
     from pathlib import Path
 
-    from vds_torchrl.trainers.checkpoint import ORIGINAL_HYDRA
+    from vds_torchrl.run_folder import ORIGINAL_HYDRA
 
     results = Path(__file__).parents[2] / "docs" / "results"
     runs = [p.parent.parent for p in results.glob("**/.hydra/config.yaml")]  # .hydra/original/ is not matched

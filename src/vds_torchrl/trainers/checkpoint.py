@@ -19,11 +19,6 @@ import numpy as np
 import torch
 
 from vds_torchrl.metrics_file import metric_epoch, read_metric_rows
-from vds_torchrl.run_folder import (  # noqa: F401 - the .hydra helpers, re-exported where they used to live
-    ORIGINAL_HYDRA,
-    keep_original_hydra_files,
-    restore_original_hydra_files,
-)
 
 FORMAT = "vds_torchrl/checkpoint-v1"
 FILENAME = "checkpoint.pt"
